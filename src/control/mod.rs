@@ -1,0 +1,136 @@
+//! Control: turns estimates and references into body-force commands.
+//!
+//! `control` never sees the physics world: its inputs are the sensing stage's estimates and
+//! the planning stage's reference horizon. Solver outcomes are status values
+//! ([`ControlStatus`]), never panics; a [`Command`] that leaves here is always finite.
+
+mod pd;
+
+pub use pd::PdController;
+
+use nalgebra::Vector3;
+
+use crate::scenario::{ControllerConfig, ControllerKind, PlantConfig};
+
+/// What the controller knows of its own robot (an estimate, not ground truth in general).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotEstimate {
+    /// Position in the world frame, m.
+    pub position_m: Vector3<f64>,
+    /// Velocity in the world frame, m/s.
+    pub velocity_mps: Vector3<f64>,
+    /// Yaw about +z, rad.
+    pub yaw_rad: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
+}
+
+/// Another body the robot must avoid (an obstacle or another robot), as estimated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyEstimate {
+    /// Position in the world frame, m.
+    pub position_m: Vector3<f64>,
+    /// Velocity in the world frame, m/s.
+    pub velocity_mps: Vector3<f64>,
+    /// Avoidance radius, m.
+    pub avoidance_radius_m: f64,
+    /// True for another robot, false for an obstacle.
+    pub is_robot: bool,
+}
+
+/// The reference over the prediction horizon: sample k is at t + k·T, k = 0..=Np.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReferenceHorizon {
+    /// Reference positions, m.
+    pub position_m: Vec<Vector3<f64>>,
+    /// Reference velocities, m/s.
+    pub velocity_mps: Vec<Vector3<f64>>,
+    /// Reference yaw, rad.
+    pub yaw_rad: f64,
+}
+
+/// Everything a controller sees at one control step.
+#[derive(Debug, Clone, Copy)]
+pub struct ControlInput<'a> {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// Control period T, s.
+    pub period_s: f64,
+    /// The robot's own estimate.
+    pub robot: &'a RobotEstimate,
+    /// Its avoidance radius, m.
+    pub avoidance_radius_m: f64,
+    /// Reference over the horizon.
+    pub reference: &'a ReferenceHorizon,
+    /// Obstacles and the other robots.
+    pub neighbours: &'a [BodyEstimate],
+    /// The force actually commanded at the previous step (τ_{k-1}), N.
+    pub last_force_n: Vector3<f64>,
+}
+
+/// A body-force command in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// Force, N.
+    pub force_n: Vector3<f64>,
+    /// Yaw torque, N m.
+    pub torque_z_nm: f64,
+}
+
+impl Command {
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.force_n.iter().all(|v| v.is_finite()) && self.torque_z_nm.is_finite()
+    }
+}
+
+/// How a control step went.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControlStatus {
+    /// The command is the controller's own answer.
+    Ok,
+    /// The controller failed and a safe fallback command was sent; the reason says why.
+    Fallback(String),
+}
+
+/// One control step's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlOutput {
+    /// The command (always finite).
+    pub command: Command,
+    /// Whether it is the controller's answer or a fallback.
+    pub status: ControlStatus,
+    /// True when a soft (slack) constraint was active.
+    pub slack_active: bool,
+    /// Solver time, µs, when a solver ran.
+    pub solve_us: Option<f64>,
+}
+
+/// A controller of one robot.
+pub trait Controller: Send {
+    /// Prediction steps it wants in the reference horizon (0 for none beyond k = 0).
+    fn horizon(&self) -> usize;
+    /// One control step.
+    fn step(&mut self, input: &ControlInput<'_>) -> ControlOutput;
+}
+
+/// Build the controller `config` describes for a robot with `plant`.
+pub fn build_controller(config: &ControllerConfig, plant: &PlantConfig) -> Box<dyn Controller> {
+    match config.kind {
+        ControllerKind::Pd => Box::new(PdController::new(config, plant)),
+    }
+}
+
+/// Replace a non-finite command by zero force: the last line of defence before actuation.
+pub fn sanitize(output: ControlOutput) -> ControlOutput {
+    if output.command.is_finite() {
+        output
+    } else {
+        ControlOutput {
+            command: Command::default(),
+            status: ControlStatus::Fallback("non-finite command".to_string()),
+            slack_active: output.slack_active,
+            solve_us: output.solve_us,
+        }
+    }
+}
