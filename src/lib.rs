@@ -1,9 +1,49 @@
 //! # shoal
 //!
 //! A physics-backed simulator of teams of bionic underwater spherical robots (USRs), after the
-//! MOAC-AMPC paper (Li, Guo et al.). Crate docs are completed by the foundation work.
+//! MOAC-AMPC paper (Li, Guo et al.): robots fly in formation in a pool under wall-reflected
+//! disturbance currents, avoid moving obstacles and each other, and report what happened.
+//!
+//! The modules read in data-flow order:
+//!
+//! ```text
+//!  scenario ──► world (rapier3d) ◄── hydro, currents
+//!                  │ truth
+//!                  ▼
+//!              sensing ──► planning ──► control ──► actuation ──► world
+//!                  │                                                │ pairs (parry)
+//!                  └────────────────► metrics ◄─────────────────────┘
+//!                                       │
+//!                                    output / run
+//! ```
+//!
+//! One control step of [`sim::Simulation::step`]:
+//!
+//! ```text
+//! sense     (world truth)                 => estimates
+//! plan      (t, references)               => reference horizons
+//! control   (estimates, horizons)         => commands            <- controller hook
+//! for each physics step in the control period:
+//!   currents  (t, robot states)           => water velocity at each robot
+//!   actuate   (commands, yaw)             => applied wrenches
+//!   physics   (wrenches, currents)        => world at t + dt, pair distances (parry)
+//!   measure   (world, pairs, wrenches)    => metrics
+//! ```
+//!
+//! The validated [`scenario::Scenario`] is immutable; all mutable state lives in
+//! [`sim::SimData`]. Setup errors are `Result`s; controller outcomes are status values.
 
 #![warn(missing_docs)]
 
-pub mod control;
 pub mod scenario;
+pub mod world;
+pub mod hydro;
+pub mod currents;
+pub mod sensing;
+pub mod planning;
+pub mod control;
+pub mod actuation;
+pub mod metrics;
+pub mod output;
+pub mod sim;
+pub mod run;

@@ -1,1 +1,209 @@
-fn main(){}
+//! The `shoal` command line: a thin layer over the library.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use shoal::scenario::{load_scenario, Override, Scenario, ScenarioError};
+
+/// shoal: a simulator for teams of small underwater robots (MOAC-AMPC).
+#[derive(Parser)]
+#[command(name = "shoal", version, about)]
+struct Cli {
+    /// Print nothing but errors.
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    /// More log output (-v info, -vv debug, -vvv trace).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario and write its outputs.
+    Run {
+        /// Scenario file (TOML).
+        file: PathBuf,
+        /// Output folder (default: runs/<scenario name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override a field: path.to.field=value (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<Override>,
+    },
+    /// Check scenario files without running them.
+    Validate {
+        /// Scenario files (TOML).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Override a field: path.to.field=value (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<Override>,
+    },
+}
+
+/// Exit status for bad input (scenario files, overrides).
+const EXIT_BAD_INPUT: u8 = 2;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.quiet, cli.verbose);
+    match cli.command {
+        Command::Validate { files, set } => validate(&files, &set),
+        Command::Run {
+            file,
+            out,
+            seed,
+            set,
+        } => {
+            let scenario = match load(&file, seed, &set) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_BAD_INPUT);
+                }
+            };
+            match run(&scenario, out, cli.quiet) {
+                Ok(code) => code,
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+    }
+}
+
+fn init_logging(quiet: bool, verbose: u8) {
+    let level = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn",
+        (false, 1) => "info",
+        (false, 2) => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("SHOAL_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("shoal={level}")));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+fn load(file: &PathBuf, seed: Option<u64>, set: &[Override]) -> Result<Scenario, ScenarioError> {
+    let mut overrides = set.to_vec();
+    if let Some(seed) = seed {
+        overrides.push(Override {
+            path: "seed".to_string(),
+            value: seed.to_string(),
+        });
+    }
+    load_scenario(file, &overrides)
+}
+
+fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
+    let mut bad = false;
+    for f in files {
+        match load_scenario(f, set) {
+            Ok(s) => println!("{}: ok ({})", f.display(), s.name),
+            Err(e) => {
+                eprintln!("error: {e}");
+                bad = true;
+            }
+        }
+    }
+    if bad {
+        ExitCode::from(EXIT_BAD_INPUT)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn run(scenario: &Scenario, out: Option<PathBuf>, quiet: bool) -> anyhow::Result<ExitCode> {
+    let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = Arc::clone(&interrupt);
+        // A second Ctrl-C while the run winds down is ignored: the outputs are being written.
+        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    }
+    let bar = if !quiet && std::io::stderr().is_terminal() {
+        let bar = indicatif::ProgressBar::new(scenario.control_steps());
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:40}] {pos}/{len} steps ({eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_message(scenario.name.clone());
+        Some(bar)
+    } else {
+        None
+    };
+    let progress: Option<Box<dyn FnMut(u64, u64)>> = bar.clone().map(|b| {
+        Box::new(move |done: u64, _total: u64| b.set_position(done)) as Box<dyn FnMut(u64, u64)>
+    });
+    let summary = shoal::run::run_scenario(
+        scenario,
+        &out_dir,
+        shoal::run::RunOptions {
+            interrupt: Some(interrupt),
+            progress,
+        },
+    )
+    .with_context(|| format!("running {}", scenario.name))?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if !quiet {
+        print_summary(&summary, &out_dir);
+    }
+    Ok(if summary.complete {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn print_summary(s: &shoal::run::RunSummary, out_dir: &std::path::Path) {
+    println!(
+        "{}: {:?}, {:.1} s simulated in {:.2} s ({:.0}x real time), seed {}",
+        s.scenario, s.status, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.seed
+    );
+    println!(
+        "  contacts {}  wall contacts {}  min clearance {}",
+        s.contacts,
+        s.wall_contacts,
+        s.min_clearance_m
+            .map(|c| format!("{c:.3} m"))
+            .unwrap_or_else(|| "-".to_string())
+    );
+    for r in &s.robots {
+        println!(
+            "  {:<12} rmse {:.3} m  path {:.2} m  goal {}  effort {:.1} N s",
+            r.id,
+            r.tracking_rmse_m,
+            r.path_length_m,
+            r.time_to_goal_s
+                .map(|t| format!("{t:.1} s"))
+                .unwrap_or_else(|| "not reached".to_string()),
+            r.control_effort_ns
+        );
+    }
+    for p in &s.pairs {
+        println!(
+            "  {:<12} {:<12} min distance {:.3} m at {:.1} s, clearance {:.3} m, contacts {}",
+            p.a, p.b, p.min_distance_m, p.t_min_s, p.min_clearance_m, p.contacts
+        );
+    }
+    println!("  outputs in {}", out_dir.display());
+}

@@ -453,3 +453,8 @@ impl ObstacleConfig {
         self.avoidance_radius_m.unwrap_or(self.radius_m)
     }
 }
+
+/// The resolved scenario as TOML (what `shoal run` writes as `scenario.toml`); it loads back equal.
+pub fn resolved_toml(scenario: &Scenario) -> Result<String, String> {
+    toml::to_string_pretty(scenario).map_err(|e| e.to_string())
+}

@@ -1,0 +1,353 @@
+//! Metrics every run reports (SPEC §9): per robot tracking, path and effort; per pair
+//! distances, clearances and physical contacts, fed at every physics step.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use crate::scenario::Scenario;
+
+/// Kind of a monitored pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PairKindLabel {
+    /// Two robots.
+    RobotRobot,
+    /// A robot and an obstacle.
+    RobotObstacle,
+}
+
+/// Per-axis values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Axes {
+    /// x component.
+    pub x: f64,
+    /// y component.
+    pub y: f64,
+    /// z component.
+    pub z: f64,
+}
+
+impl From<Vector3<f64>> for Axes {
+    fn from(v: Vector3<f64>) -> Self {
+        Self {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        }
+    }
+}
+
+/// Summary of one robot.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobotSummary {
+    /// Robot id.
+    pub id: String,
+    /// RMSE of the position against the reference over all control steps, m.
+    pub tracking_rmse_m: f64,
+    /// Mean squared tracking error per world axis, m².
+    pub tracking_mse_m2: Axes,
+    /// Length of the path actually travelled, m.
+    pub path_length_m: f64,
+    /// Length of the reference path, m.
+    pub reference_length_m: f64,
+    /// First time within the goal tolerance of the reference's final point, s (null: never).
+    pub time_to_goal_s: Option<f64>,
+    /// ∫|τ| dt of the applied force, N s.
+    pub control_effort_ns: f64,
+    /// Largest |component| of the applied force, N.
+    pub max_abs_tau_n: f64,
+    /// Physics steps in which the actuators saturated.
+    pub saturated_steps: u64,
+    /// Control steps whose command was a fallback.
+    pub fallbacks: u64,
+}
+
+/// Summary of one monitored pair.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairSummary {
+    /// First body id.
+    pub a: String,
+    /// Second body id.
+    pub b: String,
+    /// `robot-robot` or `robot-obstacle`.
+    pub kind: PairKindLabel,
+    /// Minimum centre distance, m.
+    pub min_distance_m: f64,
+    /// Minimum clearance: centre distance minus both avoidance radii, m.
+    pub min_clearance_m: f64,
+    /// Time of the minimum distance, s.
+    pub t_min_s: f64,
+    /// Physical contacts (onsets of touching, checked every physics step).
+    pub contacts: u64,
+    /// Physics steps spent touching.
+    pub contact_steps: u64,
+}
+
+#[derive(Debug, Clone)]
+struct RobotAcc {
+    sq_err: Vector3<f64>,
+    samples: u64,
+    path_length_m: f64,
+    last_position_m: Vector3<f64>,
+    time_to_goal_s: Option<f64>,
+    effort_ns: f64,
+    max_abs_tau_n: f64,
+    saturated_steps: u64,
+    fallbacks: u64,
+}
+
+#[derive(Debug, Clone)]
+struct PairAcc {
+    a: usize,
+    b: usize,
+    kind: PairKindLabel,
+    radius_sum_m: f64,
+    min_distance_m: f64,
+    t_min_s: f64,
+    touching: bool,
+    contacts: u64,
+    contact_steps: u64,
+}
+
+/// Accumulates a run's metrics.
+#[derive(Debug, Clone)]
+pub struct Metrics {
+    robot_ids: Vec<String>,
+    obstacle_ids: Vec<String>,
+    reference_lengths_m: Vec<f64>,
+    robots: Vec<RobotAcc>,
+    pairs: Vec<PairAcc>,
+    wall_touching: Vec<bool>,
+    wall_contacts: u64,
+}
+
+impl Metrics {
+    /// Empty metrics for `scenario`; pairs are robot–robot (i < j) then robot–obstacle.
+    pub fn new(scenario: &Scenario, reference_lengths_m: Vec<f64>) -> Self {
+        let n = scenario.robots.len();
+        let robots = scenario
+            .robots
+            .iter()
+            .map(|r| RobotAcc {
+                sq_err: Vector3::zeros(),
+                samples: 0,
+                path_length_m: 0.0,
+                last_position_m: Vector3::from(r.start_m),
+                time_to_goal_s: None,
+                effort_ns: 0.0,
+                max_abs_tau_n: 0.0,
+                saturated_steps: 0,
+                fallbacks: 0,
+            })
+            .collect();
+        let mut pairs = Vec::new();
+        for i in 0..n {
+            for j in (i + 1)..n {
+                pairs.push(PairAcc::new(
+                    i,
+                    j,
+                    PairKindLabel::RobotRobot,
+                    scenario.robots[i].plant.avoidance_radius_m
+                        + scenario.robots[j].plant.avoidance_radius_m,
+                ));
+            }
+        }
+        for i in 0..n {
+            for (j, o) in scenario.obstacles.iter().enumerate() {
+                pairs.push(PairAcc::new(
+                    i,
+                    j,
+                    PairKindLabel::RobotObstacle,
+                    scenario.robots[i].plant.avoidance_radius_m + o.avoidance_radius(),
+                ));
+            }
+        }
+        Self {
+            robot_ids: (0..n).map(|i| scenario.robot_id(i)).collect(),
+            obstacle_ids: (0..scenario.obstacles.len())
+                .map(|j| scenario.obstacle_id(j))
+                .collect(),
+            reference_lengths_m,
+            robots,
+            pairs,
+            wall_touching: vec![false; n],
+            wall_contacts: 0,
+        }
+    }
+
+    /// Number of monitored pairs.
+    pub fn pair_count(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// The (kind, a, b) of pair `k`, in the order [`Metrics::observe_pair`] expects.
+    pub fn pair_bodies(&self, k: usize) -> Option<(PairKindLabel, usize, usize)> {
+        self.pairs.get(k).map(|p| (p.kind, p.a, p.b))
+    }
+
+    /// Index of the pair (kind, a, b) in the order of [`Metrics::pair_summaries`].
+    pub fn pair_index(&self, kind: PairKindLabel, a: usize, b: usize) -> Option<usize> {
+        let n = self.robot_ids.len();
+        let m = self.obstacle_ids.len();
+        match kind {
+            PairKindLabel::RobotRobot if a < b && b < n => {
+                // Pairs (i, j), i < j, in row order: row a starts after sum_{i<a} (n-1-i).
+                Some(a * (2 * n - a - 1) / 2 + (b - a - 1))
+            }
+            PairKindLabel::RobotObstacle if a < n && b < m => Some(n * (n - 1) / 2 + a * m + b),
+            _ => None,
+        }
+    }
+
+    /// A control-step sample of robot `i`'s tracking error and goal distance.
+    pub fn observe_tracking(
+        &mut self,
+        i: usize,
+        t_s: f64,
+        position_m: &Vector3<f64>,
+        reference_m: &Vector3<f64>,
+        goal_m: &Vector3<f64>,
+        goal_tolerance_m: f64,
+    ) {
+        if let Some(r) = self.robots.get_mut(i) {
+            let e = position_m - reference_m;
+            r.sq_err += e.component_mul(&e);
+            r.samples += 1;
+            if r.time_to_goal_s.is_none() && (position_m - goal_m).norm() <= goal_tolerance_m {
+                r.time_to_goal_s = Some(t_s);
+            }
+        }
+    }
+
+    /// A physics-step sample of robot `i`: its position after the step, applied force, saturation.
+    pub fn observe_physics(
+        &mut self,
+        i: usize,
+        dt_s: f64,
+        position_m: &Vector3<f64>,
+        force_n: &Vector3<f64>,
+        saturated: bool,
+    ) {
+        if let Some(r) = self.robots.get_mut(i) {
+            r.path_length_m += (position_m - r.last_position_m).norm();
+            r.last_position_m = *position_m;
+            r.effort_ns += force_n.norm() * dt_s;
+            r.max_abs_tau_n = r.max_abs_tau_n.max(force_n.amax());
+            if saturated {
+                r.saturated_steps += 1;
+            }
+        }
+    }
+
+    /// Robot `i` sent a fallback command.
+    pub fn observe_fallback(&mut self, i: usize) {
+        if let Some(r) = self.robots.get_mut(i) {
+            r.fallbacks += 1;
+        }
+    }
+
+    /// A physics-step sample of pair `k`.
+    pub fn observe_pair(&mut self, k: usize, t_s: f64, centre_distance_m: f64, touching: bool) {
+        if let Some(p) = self.pairs.get_mut(k) {
+            if centre_distance_m < p.min_distance_m {
+                p.min_distance_m = centre_distance_m;
+                p.t_min_s = t_s;
+            }
+            if touching {
+                p.contact_steps += 1;
+                if !p.touching {
+                    p.contacts += 1;
+                }
+            }
+            p.touching = touching;
+        }
+    }
+
+    /// A physics-step sample of whether robot `i` touches a wall or the floor.
+    pub fn observe_wall(&mut self, i: usize, touching: bool) {
+        if let Some(w) = self.wall_touching.get_mut(i) {
+            if touching && !*w {
+                self.wall_contacts += 1;
+            }
+            *w = touching;
+        }
+    }
+
+    /// Robot-wall contact onsets so far.
+    pub fn wall_contacts(&self) -> u64 {
+        self.wall_contacts
+    }
+
+    /// Per-robot summaries.
+    pub fn robot_summaries(&self) -> Vec<RobotSummary> {
+        self.robots
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let n = r.samples.max(1) as f64;
+                let mse = r.sq_err / n;
+                RobotSummary {
+                    id: self.robot_ids[i].clone(),
+                    tracking_rmse_m: (mse.x + mse.y + mse.z).sqrt(),
+                    tracking_mse_m2: mse.into(),
+                    path_length_m: r.path_length_m,
+                    reference_length_m: self.reference_lengths_m.get(i).copied().unwrap_or(0.0),
+                    time_to_goal_s: r.time_to_goal_s,
+                    control_effort_ns: r.effort_ns,
+                    max_abs_tau_n: r.max_abs_tau_n,
+                    saturated_steps: r.saturated_steps,
+                    fallbacks: r.fallbacks,
+                }
+            })
+            .collect()
+    }
+
+    /// Per-pair summaries.
+    pub fn pair_summaries(&self) -> Vec<PairSummary> {
+        self.pairs
+            .iter()
+            .map(|p| PairSummary {
+                a: self.robot_ids[p.a].clone(),
+                b: match p.kind {
+                    PairKindLabel::RobotRobot => self.robot_ids[p.b].clone(),
+                    PairKindLabel::RobotObstacle => self.obstacle_ids[p.b].clone(),
+                },
+                kind: p.kind,
+                min_distance_m: p.min_distance_m,
+                min_clearance_m: p.min_distance_m - p.radius_sum_m,
+                t_min_s: p.t_min_s,
+                contacts: p.contacts,
+                contact_steps: p.contact_steps,
+            })
+            .collect()
+    }
+
+    /// Total physical contacts over all pairs (walls excluded).
+    pub fn total_contacts(&self) -> u64 {
+        self.pairs.iter().map(|p| p.contacts).sum()
+    }
+
+    /// Minimum clearance over all pairs, m (None without pairs).
+    pub fn min_clearance_m(&self) -> Option<f64> {
+        self.pairs
+            .iter()
+            .map(|p| p.min_distance_m - p.radius_sum_m)
+            .reduce(f64::min)
+    }
+}
+
+impl PairAcc {
+    fn new(a: usize, b: usize, kind: PairKindLabel, radius_sum_m: f64) -> Self {
+        Self {
+            a,
+            b,
+            kind,
+            radius_sum_m,
+            min_distance_m: f64::INFINITY,
+            t_min_s: 0.0,
+            touching: false,
+            contacts: 0,
+            contact_steps: 0,
+        }
+    }
+}

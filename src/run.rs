@@ -1,0 +1,236 @@
+//! Running a scenario to its output folder: `scenario.toml` (resolved), `trajectory.csv`
+//! (streamed), `summary.json` (written at the start marked incomplete, and again at the end).
+//! However the run ends — finished, interrupted, or failed — the folder is left readable.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::metrics::{PairSummary, RobotSummary};
+use crate::output::{self, OutputError, TrajectoryRow, TrajectoryWriter};
+use crate::scenario::Scenario;
+use crate::sim::{Simulation, StepRecord};
+use crate::world::WorldError;
+
+/// Why a run could not be carried out.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The world could not be built from the scenario.
+    #[error("cannot build the world: {0}")]
+    World(#[from] WorldError),
+    /// Outputs could not be written.
+    #[error("cannot write outputs: {0}")]
+    Output(#[from] OutputError),
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// Still running (a summary left by a run that died).
+    Running,
+    /// The whole duration was simulated.
+    Complete,
+    /// Stopped early by an interrupt (Ctrl-C).
+    Interrupted,
+    /// Stopped early by an error.
+    Failed,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed used.
+    pub seed: u64,
+    /// How the run ended.
+    pub status: RunStatus,
+    /// True only when the whole duration was simulated.
+    pub complete: bool,
+    /// Why the run stopped early, if it did.
+    pub stop_reason: Option<String>,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Control steps simulated.
+    pub control_steps: u64,
+    /// Physics steps simulated.
+    pub physics_steps: u64,
+    /// Wall-clock time of the run, s (not deterministic).
+    pub wall_time_s: f64,
+    /// Simulated seconds per wall-clock second (not deterministic).
+    pub real_time_factor: f64,
+    /// Physical contacts over all robot–robot and robot–obstacle pairs.
+    pub contacts: u64,
+    /// Robot contacts with the pool's walls or floor.
+    pub wall_contacts: u64,
+    /// Minimum clearance over all pairs, m.
+    pub min_clearance_m: Option<f64>,
+    /// Per robot.
+    pub robots: Vec<RobotSummary>,
+    /// Per pair.
+    pub pairs: Vec<PairSummary>,
+}
+
+/// Options of [`run_scenario`].
+#[derive(Default)]
+pub struct RunOptions {
+    /// Set from another thread (a Ctrl-C handler) to stop the run early.
+    pub interrupt: Option<Arc<AtomicBool>>,
+    /// Called after each control step with (steps done, steps in all).
+    pub progress: Option<Box<dyn FnMut(u64, u64)>>,
+}
+
+/// Simulate `scenario` and write its outputs into `out_dir`; returns the final summary.
+///
+/// The summary's `status` tells how it ended; an `Err` means the outputs could not be written
+/// or the world not built (a partial summary is still left when possible).
+pub fn run_scenario(
+    scenario: &Scenario,
+    out_dir: &Path,
+    mut options: RunOptions,
+) -> Result<RunSummary, RunError> {
+    let started = Instant::now();
+    output::create_dir(out_dir)?;
+    output::write_atomic(
+        &out_dir.join("scenario.toml"),
+        crate::scenario::resolved_toml(scenario)
+            .map_err(|message| OutputError::Serialize {
+                what: "scenario.toml".to_string(),
+                message,
+            })?
+            .as_bytes(),
+    )?;
+    let summary_path = out_dir.join("summary.json");
+    let mut sim = Simulation::new(scenario)?;
+    output::write_json(
+        &summary_path,
+        &summarize(&sim, RunStatus::Running, None, 0.0),
+    )?;
+
+    let trajectory_path = out_dir.join("trajectory.csv");
+    let mut writer = if scenario.outputs.trajectory {
+        Some(TrajectoryWriter::create(&trajectory_path)?)
+    } else {
+        None
+    };
+    let robot_ids: Vec<String> = (0..scenario.robots.len())
+        .map(|i| scenario.robot_id(i))
+        .collect();
+    let obstacle_ids: Vec<String> = (0..scenario.obstacles.len())
+        .map(|j| scenario.obstacle_id(j))
+        .collect();
+    let total = scenario.control_steps();
+    let every = u64::from(scenario.outputs.trajectory_every.max(1));
+
+    let mut stop: Option<(RunStatus, String)> = None;
+    while !sim.finished() {
+        if options
+            .interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst))
+        {
+            stop = Some((RunStatus::Interrupted, "interrupted".to_string()));
+            break;
+        }
+        let k = sim.control_steps_done();
+        let record = sim.step();
+        if let Some(w) = writer.as_mut() {
+            if k % every == 0 {
+                if let Err(e) = write_rows(w, &record, &robot_ids, &obstacle_ids) {
+                    stop = Some((RunStatus::Failed, e.to_string()));
+                    break;
+                }
+            }
+        }
+        if let Some(p) = options.progress.as_mut() {
+            p(k + 1, total);
+        }
+    }
+
+    let wall_s = started.elapsed().as_secs_f64();
+    let (status, reason) = match stop {
+        Some((s, r)) => (s, Some(r)),
+        None => (RunStatus::Complete, None),
+    };
+    let summary = summarize(&sim, status, reason, wall_s);
+    // Whatever happened, leave the trajectory so far and the summary readable.
+    let finish = writer.map(TrajectoryWriter::finish).transpose();
+    output::write_json(&summary_path, &summary)?;
+    finish?;
+    Ok(summary)
+}
+
+fn write_rows(
+    w: &mut TrajectoryWriter,
+    r: &StepRecord,
+    robot_ids: &[String],
+    obstacle_ids: &[String],
+) -> Result<(), OutputError> {
+    for (i, s) in r.robots.iter().enumerate() {
+        w.row(&TrajectoryRow {
+            t_s: r.t_s,
+            id: &robot_ids[i],
+            kind: "robot",
+            position_m: s.position_m,
+            velocity_mps: s.velocity_mps,
+            yaw_rad: s.yaw_rad,
+            reference_m: r.references_m.get(i).copied(),
+            command_n: r.commands.get(i).map(|c| c.force_n),
+            current_mps: r.robot_currents_mps.get(i).copied().unwrap_or_default(),
+        })?;
+    }
+    for (j, s) in r.obstacles.iter().enumerate() {
+        w.row(&TrajectoryRow {
+            t_s: r.t_s,
+            id: &obstacle_ids[j],
+            kind: "obstacle",
+            position_m: s.position_m,
+            velocity_mps: s.velocity_mps,
+            yaw_rad: s.yaw_rad,
+            reference_m: None,
+            command_n: None,
+            current_mps: r.obstacle_currents_mps.get(j).copied().unwrap_or_default(),
+        })?;
+    }
+    Ok(())
+}
+
+fn summarize(
+    sim: &Simulation<'_>,
+    status: RunStatus,
+    stop_reason: Option<String>,
+    wall_time_s: f64,
+) -> RunSummary {
+    let m = sim.metrics();
+    let model = sim.model();
+    RunSummary {
+        scenario: model.name.clone(),
+        seed: model.seed,
+        status,
+        complete: status == RunStatus::Complete,
+        stop_reason,
+        sim_time_s: sim.time_s(),
+        control_steps: sim.control_steps_done(),
+        physics_steps: sim.physics_steps_done(),
+        wall_time_s,
+        real_time_factor: if wall_time_s > 0.0 {
+            sim.time_s() / wall_time_s
+        } else {
+            0.0
+        },
+        contacts: m.total_contacts(),
+        wall_contacts: m.wall_contacts(),
+        min_clearance_m: m.min_clearance_m(),
+        robots: m.robot_summaries(),
+        pairs: m.pair_summaries(),
+    }
+}
+
+/// The default output folder of a scenario: `runs/<name>/`.
+pub fn default_out_dir(scenario: &Scenario) -> PathBuf {
+    PathBuf::from("runs").join(&scenario.name)
+}

@@ -1,0 +1,309 @@
+//! The simulation: the validated scenario (the model, immutable) and all mutable run state
+//! (the data, in [`SimData`]), advanced one control step at a time by [`Simulation::step`].
+//!
+//! One control step is an ordered list of named stages:
+//!
+//! ```text
+//! sense     (world truth)                 => estimates
+//! plan      (t, references)               => reference horizons
+//! control   (estimates, horizons)         => commands            <- controller hook
+//! for each physics step in the control period:
+//!   currents  (t, robot states)           => water velocity at each robot
+//!   actuate   (commands, yaw)             => applied wrenches
+//!   physics   (wrenches, currents)        => world at t + dt, pair distances (parry)
+//!   measure   (world, pairs, wrenches)    => metrics
+//! ```
+
+use nalgebra::Vector3;
+
+use crate::actuation::Actuator;
+use crate::control::{
+    build_controller, sanitize, BodyEstimate, Command, ControlInput, ControlStatus, Controller,
+};
+use crate::currents::{CurrentField, WakeSource};
+use crate::metrics::{Metrics, PairKindLabel};
+use crate::planning::PathReference;
+use crate::scenario::Scenario;
+use crate::sensing::{Estimates, Sensing};
+use crate::world::{BodyState, PairKind, World, WorldError};
+
+/// What one control step leaves for the outputs: the state at its start and what was decided.
+#[derive(Debug, Clone, Default)]
+pub struct StepRecord {
+    /// Time at the start of the step, s.
+    pub t_s: f64,
+    /// True robot states at `t_s`.
+    pub robots: Vec<BodyState>,
+    /// True obstacle states at `t_s`.
+    pub obstacles: Vec<BodyState>,
+    /// Each robot's reference position at `t_s`, m.
+    pub references_m: Vec<Vector3<f64>>,
+    /// Each robot's command, N.
+    pub commands: Vec<Command>,
+    /// Water velocity at each robot at `t_s`, m/s.
+    pub robot_currents_mps: Vec<Vector3<f64>>,
+    /// Water velocity at each obstacle at `t_s`, m/s.
+    pub obstacle_currents_mps: Vec<Vector3<f64>>,
+    /// Each robot's control status.
+    pub statuses: Vec<ControlStatus>,
+}
+
+/// All mutable state of a run.
+pub struct SimData {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// Control steps taken.
+    pub control_step: u64,
+    /// Physics steps taken.
+    pub physics_step: u64,
+    world: World,
+    currents: CurrentField,
+    sensing: Sensing,
+    references: Vec<PathReference>,
+    controllers: Vec<Box<dyn Controller>>,
+    actuators: Vec<Actuator>,
+    commands: Vec<Command>,
+    last_force_n: Vec<Vector3<f64>>,
+    metrics: Metrics,
+}
+
+/// A run in progress: the model and its data.
+pub struct Simulation<'a> {
+    model: &'a Scenario,
+    data: SimData,
+}
+
+impl<'a> Simulation<'a> {
+    /// Build the world, currents, controllers and actuators of `scenario` at t = 0.
+    pub fn new(scenario: &'a Scenario) -> Result<Self, WorldError> {
+        let world = World::new(scenario)?;
+        let references: Vec<PathReference> =
+            scenario.robots.iter().map(PathReference::from_robot).collect();
+        let metrics = Metrics::new(scenario, references.iter().map(|r| r.length_m()).collect());
+        let data = SimData {
+            t_s: 0.0,
+            control_step: 0,
+            physics_step: 0,
+            world,
+            currents: CurrentField::new(&scenario.currents, scenario.pool.bounds(), scenario.seed),
+            sensing: Sensing::new(scenario),
+            controllers: scenario
+                .robots
+                .iter()
+                .map(|r| build_controller(&scenario.controller, &r.plant))
+                .collect(),
+            actuators: scenario
+                .robots
+                .iter()
+                .map(|r| Actuator::new(&r.actuation))
+                .collect(),
+            commands: vec![Command::default(); scenario.robots.len()],
+            last_force_n: vec![Vector3::zeros(); scenario.robots.len()],
+            references,
+            metrics,
+        };
+        Ok(Self {
+            model: scenario,
+            data,
+        })
+    }
+
+    /// The scenario being run.
+    pub fn model(&self) -> &Scenario {
+        self.model
+    }
+
+    /// The run's metrics so far.
+    pub fn metrics(&self) -> &Metrics {
+        &self.data.metrics
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.data.t_s
+    }
+
+    /// Control steps taken so far.
+    pub fn control_steps_done(&self) -> u64 {
+        self.data.control_step
+    }
+
+    /// Physics steps taken so far.
+    pub fn physics_steps_done(&self) -> u64 {
+        self.data.physics_step
+    }
+
+    /// True once the scenario's duration has been simulated.
+    pub fn finished(&self) -> bool {
+        self.data.control_step >= self.model.control_steps()
+    }
+
+    fn robot_states(&self) -> Vec<BodyState> {
+        (0..self.data.world.robot_count())
+            .map(|i| self.data.world.robot_state(i))
+            .collect()
+    }
+
+    fn obstacle_states(&self) -> Vec<BodyState> {
+        (0..self.data.world.obstacle_count())
+            .map(|j| self.data.world.obstacle_state(j))
+            .collect()
+    }
+
+    /// Advance one control period; returns the record of the step's start.
+    pub fn step(&mut self) -> StepRecord {
+        let model = self.model;
+        let period_s = model.control_period_s;
+        let dt_s = model.physics_dt_s;
+        let t_s = self.data.t_s;
+
+        // sense: (world truth) => estimates
+        let robots = self.robot_states();
+        let obstacles = self.obstacle_states();
+        let estimates = self.data.sensing.sense(&robots, &obstacles);
+
+        // plan: (t, references) => reference horizons
+        let horizons: Vec<_> = self
+            .data
+            .references
+            .iter()
+            .zip(&self.data.controllers)
+            .map(|(r, c)| r.horizon(t_s, period_s, c.horizon()))
+            .collect();
+
+        // control: (estimates, horizons) => commands
+        let mut statuses = Vec::with_capacity(robots.len());
+        for i in 0..robots.len() {
+            let neighbours = neighbours_of(i, &estimates, model);
+            let input = ControlInput {
+                t_s,
+                period_s,
+                robot: &estimates.robots[i],
+                avoidance_radius_m: model.robots[i].plant.avoidance_radius_m,
+                reference: &horizons[i],
+                neighbours: &neighbours,
+                last_force_n: self.data.last_force_n[i],
+            };
+            let out = sanitize(self.data.controllers[i].step(&input));
+            if matches!(out.status, ControlStatus::Fallback(_)) {
+                self.data.metrics.observe_fallback(i);
+            }
+            self.data.commands[i] = out.command;
+            self.data.last_force_n[i] = out.command.force_n;
+            statuses.push(out.status);
+        }
+
+        let record = StepRecord {
+            t_s,
+            references_m: horizons
+                .iter()
+                .map(|h| h.position_m.first().copied().unwrap_or_else(Vector3::zeros))
+                .collect(),
+            commands: self.data.commands.clone(),
+            robot_currents_mps: robots
+                .iter()
+                .enumerate()
+                .map(|(i, s)| self.data.currents.sample(&s.position_m, Some(i)))
+                .collect(),
+            obstacle_currents_mps: obstacles
+                .iter()
+                .map(|s| self.data.currents.sample(&s.position_m, None))
+                .collect(),
+            statuses,
+            robots,
+            obstacles,
+        };
+
+        // tracking is sampled at control steps, against the reference at the same instant.
+        for (i, r) in self.data.references.iter().enumerate() {
+            self.data.metrics.observe_tracking(
+                i,
+                t_s,
+                &record.robots[i].position_m,
+                &record.references_m[i],
+                &r.goal_m(),
+                r.goal_tolerance_m(),
+            );
+        }
+
+        for _ in 0..model.physics_steps_per_control() {
+            self.physics_step(dt_s);
+        }
+        self.data.control_step += 1;
+        self.data.t_s = self.data.control_step as f64 * period_s;
+        record
+    }
+
+    fn physics_step(&mut self, dt_s: f64) {
+        let d = &mut self.data;
+        let n = d.world.robot_count();
+        let states: Vec<BodyState> = (0..n).map(|i| d.world.robot_state(i)).collect();
+
+        // currents: (t, robot states) => water velocity at each robot
+        let sources: Vec<WakeSource> = states
+            .iter()
+            .map(|s| WakeSource {
+                position_m: s.position_m,
+                velocity_mps: s.velocity_mps,
+            })
+            .collect();
+        let field_t_s = d.currents.time_s();
+        d.currents.advance(field_t_s, dt_s, &sources);
+        let water: Vec<Vector3<f64>> = states
+            .iter()
+            .enumerate()
+            .map(|(i, s)| d.currents.sample(&s.position_m, Some(i)))
+            .collect();
+
+        // actuate: (commands, yaw) => applied wrenches
+        let mut wrenches = Vec::with_capacity(n);
+        let mut saturated = Vec::with_capacity(n);
+        for i in 0..n {
+            let a = d.actuators[i].actuate(&d.commands[i], states[i].yaw_rad, dt_s);
+            wrenches.push((a.force_world_n, a.torque_z_nm));
+            saturated.push(a.saturated);
+        }
+
+        // physics: (wrenches, currents) => world at t + dt, pair distances
+        let pairs = d.world.step(&wrenches, &water).to_vec();
+        d.physics_step += 1;
+        let t_after_s = d.world.time_s();
+
+        // measure: (world, pairs, wrenches) => metrics
+        for i in 0..n {
+            let p = d.world.robot_state(i).position_m;
+            d.metrics
+                .observe_physics(i, dt_s, &p, &wrenches[i].0, saturated[i]);
+        }
+        for s in &pairs {
+            let label = match s.kind {
+                PairKind::RobotWall => {
+                    d.metrics.observe_wall(s.a, s.touching);
+                    continue;
+                }
+                PairKind::RobotRobot => PairKindLabel::RobotRobot,
+                PairKind::RobotObstacle => PairKindLabel::RobotObstacle,
+            };
+            if let Some(k) = d.metrics.pair_index(label, s.a, s.b) {
+                d.metrics
+                    .observe_pair(k, t_after_s, s.centre_distance_m, s.touching);
+            }
+        }
+    }
+}
+
+/// Obstacles and the other robots as robot `i`'s controller sees them.
+fn neighbours_of(i: usize, estimates: &Estimates, model: &Scenario) -> Vec<BodyEstimate> {
+    let mut out: Vec<BodyEstimate> = estimates.obstacles.clone();
+    for (j, r) in estimates.robots.iter().enumerate() {
+        if j != i {
+            out.push(BodyEstimate {
+                position_m: r.position_m,
+                velocity_mps: r.velocity_mps,
+                avoidance_radius_m: model.robots[j].plant.avoidance_radius_m,
+                is_robot: true,
+            });
+        }
+    }
+    out
+}
