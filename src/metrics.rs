@@ -351,3 +351,70 @@ impl PairAcc {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pair_index_matches_the_summary_order() {
+        let text = r#"
+            name = "t"
+            duration_s = 1.0
+            [pool]
+            kind = "open"
+            [[robots]]
+            start_m = [0.0, 0.0, -0.3]
+            [[robots]]
+            start_m = [2.0, 0.0, -0.3]
+            [[robots]]
+            start_m = [4.0, 0.0, -0.3]
+            [[robots]]
+            start_m = [6.0, 0.0, -0.3]
+            [[obstacles]]
+            radius_m = 0.1
+            path = { start_m = [0.0, 5.0, -0.3], end_m = [1.0, 5.0, -0.3], speed_mps = 0.1 }
+            [[obstacles]]
+            radius_m = 0.1
+            path = { start_m = [3.0, 5.0, -0.3], end_m = [4.0, 5.0, -0.3], speed_mps = 0.1 }
+        "#;
+        let s: Scenario = toml::from_str(text).unwrap();
+        let m = Metrics::new(&s, vec![0.0; 4]);
+        assert_eq!(m.pair_count(), 6 + 8);
+        for k in 0..m.pair_count() {
+            let (kind, a, b) = m.pair_bodies(k).unwrap();
+            assert_eq!(m.pair_index(kind, a, b), Some(k));
+        }
+        assert_eq!(m.pair_index(PairKindLabel::RobotRobot, 2, 1), None);
+        assert_eq!(m.pair_index(PairKindLabel::RobotObstacle, 0, 2), None);
+    }
+
+    #[test]
+    fn contacts_count_onsets_and_minimum_distance_keeps_its_time() {
+        let text = r#"
+            name = "t"
+            duration_s = 1.0
+            [pool]
+            kind = "open"
+            [[robots]]
+            start_m = [0.0, 0.0, -0.3]
+            [[robots]]
+            start_m = [2.0, 0.0, -0.3]
+        "#;
+        let s: Scenario = toml::from_str(text).unwrap();
+        let mut m = Metrics::new(&s, vec![0.0; 2]);
+        for (k, (d, touch)) in [(1.0, false), (0.3, true), (0.29, true), (0.5, false), (0.3, true)]
+            .into_iter()
+            .enumerate()
+        {
+            m.observe_pair(0, k as f64, d, touch);
+        }
+        let p = &m.pair_summaries()[0];
+        assert_eq!(p.contacts, 2);
+        assert_eq!(p.contact_steps, 3);
+        assert_eq!(p.min_distance_m, 0.29);
+        assert_eq!(p.t_min_s, 2.0);
+        assert!((p.min_clearance_m - (0.29 - 0.6)).abs() < 1e-12);
+        assert_eq!(m.total_contacts(), 2);
+    }
+}

@@ -22,7 +22,7 @@ use crate::control::{
 };
 use crate::currents::{CurrentField, WakeSource};
 use crate::metrics::{Metrics, PairKindLabel};
-use crate::planning::PathReference;
+use crate::planning::Reference;
 use crate::scenario::Scenario;
 use crate::sensing::{Estimates, Sensing};
 use crate::world::{BodyState, PairKind, World, WorldError};
@@ -59,7 +59,7 @@ pub struct SimData {
     world: World,
     currents: CurrentField,
     sensing: Sensing,
-    references: Vec<PathReference>,
+    references: Vec<Reference>,
     controllers: Vec<Box<dyn Controller>>,
     actuators: Vec<Actuator>,
     commands: Vec<Command>,
@@ -77,8 +77,7 @@ impl<'a> Simulation<'a> {
     /// Build the world, currents, controllers and actuators of `scenario` at t = 0.
     pub fn new(scenario: &'a Scenario) -> Result<Self, WorldError> {
         let world = World::new(scenario)?;
-        let references: Vec<PathReference> =
-            scenario.robots.iter().map(PathReference::from_robot).collect();
+        let references = Reference::for_scenario(scenario);
         let metrics = Metrics::new(scenario, references.iter().map(|r| r.length_m()).collect());
         let data = SimData {
             t_s: 0.0,

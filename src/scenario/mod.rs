@@ -47,6 +47,9 @@ pub struct Scenario {
     /// Moving obstacles.
     #[serde(default)]
     pub obstacles: Vec<ObstacleConfig>,
+    /// Virtual-structure formation (eq 7–8); members track it instead of their own references.
+    #[serde(default)]
+    pub formation: Option<FormationConfig>,
     /// Disturbance currents (SPEC §3); all off by default.
     #[serde(default)]
     pub currents: CurrentsConfig,
@@ -241,6 +244,92 @@ impl Default for PlantConfig {
             avoidance_radius_m: 0.30,
         }
     }
+}
+
+/// Kind of a formation centre trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CenterKind {
+    /// Eq 34: x = x0 + speed·t, y = y0 + amplitude·sin(rate·t), z = z0.
+    #[default]
+    Sine,
+    /// From `start_m` to `end_m` at `speed_mps`.
+    Line,
+    /// From `start_m` through `points_m` at `speed_mps`.
+    Waypoints,
+}
+
+/// The virtual structure's centre trajectory P_VS(t).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CenterConfig {
+    /// `sine` (default, eq 34), `line` or `waypoints`.
+    #[serde(default)]
+    pub kind: CenterKind,
+    /// Position at t = 0, m.
+    pub start_m: [f64; 3],
+    /// End point for `line`, m.
+    #[serde(default)]
+    pub end_m: Option<[f64; 3]>,
+    /// Points after the start for `waypoints`, m.
+    #[serde(default)]
+    pub points_m: Vec<[f64; 3]>,
+    /// Speed: along x for `sine` (eq 34: 0.1), along the path otherwise, m/s.
+    pub speed_mps: f64,
+    /// `sine`: amplitude of the y oscillation, m (1.0).
+    #[serde(default = "default_amplitude_m")]
+    pub amplitude_m: f64,
+    /// `sine`: angular rate of the oscillation, rad/s (0.1).
+    #[serde(default = "default_angular_rate_radps")]
+    pub angular_rate_radps: f64,
+    /// `sine`: time the centre stops, s (default: the run's duration).
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+}
+
+fn default_amplitude_m() -> f64 {
+    1.0
+}
+fn default_angular_rate_radps() -> f64 {
+    0.1
+}
+
+/// Shape of a formation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FormationShape {
+    /// An equilateral triangle of side `side_m` about the centre, apex ahead (+Y_F).
+    #[default]
+    Triangle,
+    /// Explicit offsets P_Fi in the formation frame (X_F right, Y_F ahead, z up), m.
+    Offsets,
+}
+
+/// A virtual-structure formation (§2.3, eq 7–8).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationConfig {
+    /// The centre trajectory.
+    pub center: CenterConfig,
+    /// `triangle` (default) or `offsets`.
+    #[serde(default)]
+    pub shape: FormationShape,
+    /// Triangle side D_VS, m (default 1.0).
+    #[serde(default)]
+    pub side_m: Option<f64>,
+    /// Offsets for `offsets`, one per member, m.
+    #[serde(default)]
+    pub offsets_m: Vec<[f64; 3]>,
+    /// Robot indices (0-based) that are members, in offset order (default: all robots).
+    #[serde(default)]
+    pub members: Option<Vec<usize>>,
+    /// Rotate the offsets with the centre's heading, eq 7 (default true).
+    #[serde(default = "default_true")]
+    pub rotate_with_heading: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// Kind of actuation.

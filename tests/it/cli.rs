@@ -1,0 +1,178 @@
+//! The `shoal` binary as a user drives it: exit statuses, outputs, determinism, partial runs.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+fn shoal() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_shoal"))
+}
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+fn scenario_files(dir: &str) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(repo(dir))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn validate_accepts_every_shipped_scenario() {
+    let files = scenario_files("scenarios");
+    assert!(files.len() >= 3, "expected the shipped scenarios");
+    let out = shoal().arg("validate").args(&files).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn every_bad_scenario_exits_2_with_a_located_message_and_no_panic() {
+    let files = scenario_files("tests/bad");
+    assert!(files.len() >= 12, "at least twelve bad files");
+    for f in files {
+        let out = shoal().arg("validate").arg(&f).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{}: {stderr}", f.display());
+        assert!(!stderr.contains("panicked"), "{}: {stderr}", f.display());
+        let name = f.file_name().unwrap().to_string_lossy().to_string();
+        // FILE:LINE:COL: FIELD: MESSAGE
+        let located = stderr.lines().any(|l| {
+            l.contains(&name) && {
+                let rest = &l[l.find(&name).unwrap() + name.len()..];
+                let mut parts = rest.split(':');
+                parts.next() == Some("")
+                    && parts.next().is_some_and(|n| n.parse::<usize>().is_ok_and(|n| n > 0))
+                    && parts.next().is_some_and(|n| n.parse::<usize>().is_ok_and(|n| n > 0))
+            }
+        });
+        assert!(located, "{}: not located: {stderr}", f.display());
+        // The run command refuses it the same way.
+        let out = shoal()
+            .args(["run", "--quiet", "--out"])
+            .arg(std::env::temp_dir().join("shoal-never-written"))
+            .arg(&f)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "run {}", f.display());
+    }
+}
+
+fn run_to(dir: &Path, file: &str, extra: &[&str]) -> std::process::Output {
+    let out = shoal()
+        .args(["run", "--quiet", "--out"])
+        .arg(dir)
+        .arg(repo(file))
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// summary.json without its wall-clock fields.
+fn deterministic_summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let o = v.as_object_mut().unwrap();
+    o.remove("wall_time_s");
+    o.remove("real_time_factor");
+    v
+}
+
+#[test]
+fn same_seed_gives_identical_outputs_and_another_seed_differs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b, c) = (tmp.path().join("a"), tmp.path().join("b"), tmp.path().join("c"));
+    let file = "scenarios/crossing_obstacle.toml";
+    run_to(&a, file, &["--set", "duration_s=6"]);
+    run_to(&b, file, &["--set", "duration_s=6"]);
+    run_to(&c, file, &["--set", "duration_s=6", "--seed", "7"]);
+    let ta = std::fs::read(a.join("trajectory.csv")).unwrap();
+    assert!(ta.len() > 1000);
+    assert_eq!(ta, std::fs::read(b.join("trajectory.csv")).unwrap());
+    assert_eq!(deterministic_summary(&a), deterministic_summary(&b));
+    assert_ne!(ta, std::fs::read(c.join("trajectory.csv")).unwrap());
+    // The resolved scenario carries the override and validates again.
+    let resolved = a.join("scenario.toml");
+    let text = std::fs::read_to_string(&resolved).unwrap();
+    assert!(text.contains("duration_s = 6"));
+    let out = shoal().arg("validate").arg(&resolved).output().unwrap();
+    assert!(out.status.success());
+}
+
+#[test]
+fn summary_has_the_documented_fields() {
+    let tmp = tempfile::tempdir().unwrap();
+    run_to(tmp.path(), "scenarios/crossing_obstacle.toml", &["--set", "duration_s=3"]);
+    let s = deterministic_summary(tmp.path());
+    for key in ["scenario", "seed", "sim_time_s", "contacts", "min_clearance_m", "robots", "pairs"] {
+        assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(s["status"], "complete");
+    let r = &s["robots"][0];
+    for key in [
+        "id",
+        "tracking_rmse_m",
+        "tracking_mse_m2",
+        "path_length_m",
+        "time_to_goal_s",
+        "control_effort_ns",
+        "max_abs_tau_n",
+    ] {
+        assert!(r.get(key).is_some(), "robot lacks {key}");
+    }
+    let p = &s["pairs"][0];
+    for key in ["a", "b", "kind", "min_distance_m", "min_clearance_m", "t_min_s", "contacts"] {
+        assert!(p.get(key).is_some(), "pair lacks {key}");
+    }
+    assert_eq!(p["kind"], "robot-obstacle");
+    let csv = std::fs::read_to_string(tmp.path().join("trajectory.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("t_s,id,kind,x_m,y_m,z_m"));
+    // 3 s at 0.1 s: 30 control steps, one row per body each.
+    assert_eq!(csv.lines().count(), 1 + 30 * 2);
+}
+
+#[test]
+fn an_interrupted_run_leaves_a_readable_partial_summary_and_trajectory() {
+    let scenario =
+        shoal::scenario::load_scenario(&repo("scenarios/crossing_obstacle.toml"), &[]).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let flag = Arc::new(AtomicBool::new(false));
+    let setter = Arc::clone(&flag);
+    let summary = shoal::run::run_scenario(
+        &scenario,
+        tmp.path(),
+        shoal::run::RunOptions {
+            interrupt: Some(flag),
+            progress: Some(Box::new(move |done, _| {
+                if done == 10 {
+                    setter.store(true, Ordering::SeqCst);
+                }
+            })),
+        },
+    )
+    .unwrap();
+    assert!(!summary.complete);
+    assert_eq!(summary.control_steps, 10);
+    let s = deterministic_summary(tmp.path());
+    assert_eq!(s["status"], "interrupted");
+    assert_eq!(s["complete"], false);
+    let csv = std::fs::read_to_string(tmp.path().join("trajectory.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 10 * 2);
+    assert!(!tmp.path().join("trajectory.csv.partial").exists());
+}

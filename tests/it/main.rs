@@ -1,0 +1,3 @@
+//! The one integration-test binary of shoal; each file is a topic.
+
+mod cli;
