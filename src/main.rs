@@ -128,6 +128,34 @@ fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
     }
 }
 
+fn progress_bar(quiet: bool, len: u64, name: &str) -> Option<indicatif::ProgressBar> {
+    if quiet || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {msg} [{bar:40}] {pos}/{len} steps ({eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(name.to_string());
+    Some(bar)
+}
+
+fn run_options(
+    bar: Option<&indicatif::ProgressBar>,
+    interrupt: &Arc<AtomicBool>,
+) -> shoal::run::RunOptions {
+    let progress: Option<Box<dyn FnMut(u64, u64)>> = bar.cloned().map(|b| {
+        Box::new(move |done: u64, _total: u64| b.set_position(done)) as Box<dyn FnMut(u64, u64)>
+    });
+    shoal::run::RunOptions {
+        interrupt: Some(Arc::clone(interrupt)),
+        progress,
+    }
+}
+
 fn run(scenario: &Scenario, out: Option<PathBuf>, quiet: bool) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
     let interrupt = Arc::new(AtomicBool::new(false));
@@ -136,31 +164,34 @@ fn run(scenario: &Scenario, out: Option<PathBuf>, quiet: bool) -> anyhow::Result
         // A second Ctrl-C while the run winds down is ignored: the outputs are being written.
         let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
     }
-    let bar = if !quiet && std::io::stderr().is_terminal() {
-        let bar = indicatif::ProgressBar::new(scenario.control_steps());
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} {msg} [{bar:40}] {pos}/{len} steps ({eta})",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        bar.set_message(scenario.name.clone());
-        Some(bar)
-    } else {
-        None
-    };
-    let progress: Option<Box<dyn FnMut(u64, u64)>> = bar.clone().map(|b| {
-        Box::new(move |done: u64, _total: u64| b.set_position(done)) as Box<dyn FnMut(u64, u64)>
-    });
-    let summary = shoal::run::run_scenario(
-        scenario,
-        &out_dir,
-        shoal::run::RunOptions {
-            interrupt: Some(interrupt),
-            progress,
-        },
-    )
-    .with_context(|| format!("running {}", scenario.name))?;
+    if !scenario.variants.is_empty() {
+        let mut bars = Vec::new();
+        let combined = shoal::run::run_variants(scenario, &out_dir, |name| {
+            if let Some(b) = bars.pop() {
+                indicatif::ProgressBar::finish_and_clear(&b);
+            }
+            let bar = progress_bar(quiet, scenario.control_steps(), name);
+            let options = run_options(bar.as_ref(), &interrupt);
+            bars.extend(bar);
+            options
+        })
+        .with_context(|| format!("running the variants of {}", scenario.name))?;
+        for b in bars {
+            b.finish_and_clear();
+        }
+        if !quiet {
+            print_variants(&combined, &out_dir);
+        }
+        return Ok(if combined.complete {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
+    let bar = progress_bar(quiet, scenario.control_steps(), &scenario.name);
+    let summary =
+        shoal::run::run_scenario(scenario, &out_dir, run_options(bar.as_ref(), &interrupt))
+            .with_context(|| format!("running {}", scenario.name))?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -172,6 +203,130 @@ fn run(scenario: &Scenario, out: Option<PathBuf>, quiet: bool) -> anyhow::Result
     } else {
         ExitCode::FAILURE
     })
+}
+
+/// The variants side by side: one column per variant, one row per key metric.
+fn print_variants(c: &shoal::run::VariantsSummary, out_dir: &std::path::Path) {
+    println!(
+        "{} (seed {}): {} variants",
+        c.scenario,
+        c.seed,
+        c.variants.len()
+    );
+    let mut rows: Vec<(String, Vec<String>)> = vec![
+        (
+            "status".into(),
+            c.variants
+                .iter()
+                .map(|v| format!("{:?}", v.summary.status))
+                .collect(),
+        ),
+        (
+            "contacts".into(),
+            c.variants
+                .iter()
+                .map(|v| v.summary.contacts.to_string())
+                .collect(),
+        ),
+        (
+            "min clearance m".into(),
+            c.variants
+                .iter()
+                .map(|v| {
+                    v.summary
+                        .min_clearance_m
+                        .map(|x| format!("{x:.3}"))
+                        .unwrap_or("-".into())
+                })
+                .collect(),
+        ),
+    ];
+    let n_robots = c
+        .variants
+        .first()
+        .map(|v| v.summary.robots.len())
+        .unwrap_or(0);
+    for i in 0..n_robots {
+        let id = c.variants[0].summary.robots[i].id.clone();
+        let col = |f: &dyn Fn(&shoal::metrics::RobotSummary) -> String| -> Vec<String> {
+            c.variants
+                .iter()
+                .map(|v| v.summary.robots.get(i).map(f).unwrap_or_default())
+                .collect()
+        };
+        rows.push((
+            format!("{id} rmse m"),
+            col(&|r| format!("{:.4}", r.tracking_rmse_m)),
+        ));
+        rows.push((
+            format!("{id} mse x m2"),
+            col(&|r| format!("{:.5}", r.tracking_mse_m2.x)),
+        ));
+        rows.push((
+            format!("{id} mse y m2"),
+            col(&|r| format!("{:.5}", r.tracking_mse_m2.y)),
+        ));
+        rows.push((
+            format!("{id} path m"),
+            col(&|r| format!("{:.3}", r.path_length_m)),
+        ));
+        rows.push((
+            format!("{id} goal s"),
+            col(&|r| {
+                r.time_to_goal_s
+                    .map(|t| format!("{t:.1}"))
+                    .unwrap_or("-".into())
+            }),
+        ));
+    }
+    let n_pairs = c
+        .variants
+        .first()
+        .map(|v| v.summary.pairs.len())
+        .unwrap_or(0);
+    for k in 0..n_pairs {
+        let p = &c.variants[0].summary.pairs[k];
+        let label = format!("{}~{} min d m", p.a, p.b);
+        rows.push((
+            label,
+            c.variants
+                .iter()
+                .map(|v| {
+                    v.summary
+                        .pairs
+                        .get(k)
+                        .map(|p| format!("{:.3}", p.min_distance_m))
+                        .unwrap_or_default()
+                })
+                .collect(),
+        ));
+    }
+    let w0 = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
+    let widths: Vec<usize> = c
+        .variants
+        .iter()
+        .enumerate()
+        .map(|(j, v)| {
+            rows.iter()
+                .map(|r| r.1[j].len())
+                .max()
+                .unwrap_or(0)
+                .max(v.name.len())
+        })
+        .collect();
+    let mut line = format!("  {:<w0$}", "");
+    for (v, w) in c.variants.iter().zip(&widths) {
+        line.push_str(&format!("  {:>w$}", v.name));
+    }
+    println!("{line}");
+    for (label, cells) in &rows {
+        let mut line = format!("  {label:<w0$}");
+        for (cell, w) in cells.iter().zip(&widths) {
+            line.push_str(&format!("  {cell:>w$}"));
+        }
+        println!("{line}");
+    }
+    println!("  outputs in {}", out_dir.display());
 }
 
 fn print_summary(s: &shoal::run::RunSummary, out_dir: &std::path::Path) {

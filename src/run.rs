@@ -230,6 +230,92 @@ fn summarize(
     }
 }
 
+/// One variant's summary in the combined `summary.json` of a scenario with variants.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantSummary {
+    /// Variant name.
+    pub name: String,
+    /// Its run's summary.
+    #[serde(flatten)]
+    pub summary: RunSummary,
+}
+
+/// The combined `summary.json` of a scenario with `[[variants]]`.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantsSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed used.
+    pub seed: u64,
+    /// True when every variant completed.
+    pub complete: bool,
+    /// Each variant, in file order.
+    pub variants: Vec<VariantSummary>,
+}
+
+/// Why a scenario with variants could not be run.
+#[derive(Debug, thiserror::Error)]
+pub enum VariantsError {
+    /// A variant's overrides do not make a valid scenario.
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
+    /// A run failed.
+    #[error("variant {name}: {source}")]
+    Run {
+        /// The variant.
+        name: String,
+        /// Why.
+        source: RunError,
+    },
+    /// The combined summary could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// Run every variant of `scenario` into `out_dir/<name>/` and write the combined summary.
+///
+/// Variants are validated before any runs. `make_options` gives each run its options.
+pub fn run_variants(
+    scenario: &Scenario,
+    out_dir: &Path,
+    mut make_options: impl FnMut(&str) -> RunOptions,
+) -> Result<VariantsSummary, VariantsError> {
+    let variants: Vec<(String, Scenario)> = scenario
+        .variants
+        .iter()
+        .map(|v| Ok((v.name.clone(), scenario.variant(v)?)))
+        .collect::<Result<_, crate::scenario::ScenarioError>>()?;
+    output::create_dir(out_dir)?;
+    let mut combined = VariantsSummary {
+        scenario: scenario.name.clone(),
+        seed: scenario.seed,
+        complete: false,
+        variants: Vec::new(),
+    };
+    for (name, s) in &variants {
+        let summary =
+            run_scenario(s, &out_dir.join(name), make_options(name)).map_err(|source| {
+                VariantsError::Run {
+                    name: name.clone(),
+                    source,
+                }
+            })?;
+        let stopped = !summary.complete;
+        combined.variants.push(VariantSummary {
+            name: name.clone(),
+            summary,
+        });
+        output::write_json(&out_dir.join("summary.json"), &combined)?;
+        if stopped {
+            break;
+        }
+    }
+    combined.complete = combined.variants.len() == variants.len()
+        && combined.variants.iter().all(|v| v.summary.complete);
+    output::write_json(&out_dir.join("summary.json"), &combined)?;
+    Ok(combined)
+}
+
 /// The default output folder of a scenario: `runs/<name>/`.
 pub fn default_out_dir(scenario: &Scenario) -> PathBuf {
     PathBuf::from("runs").join(&scenario.name)

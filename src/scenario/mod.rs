@@ -62,6 +62,20 @@ pub struct Scenario {
     /// What a run writes.
     #[serde(default)]
     pub outputs: OutputsConfig,
+    /// Named variants, each the base scenario with field overrides; `shoal run` runs them all.
+    #[serde(default)]
+    pub variants: Vec<VariantConfig>,
+}
+
+/// A named variant: the base scenario with `set` applied (keys are `--set` paths).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantConfig {
+    /// Variant name; its outputs go to `DIR/<name>/`.
+    pub name: String,
+    /// Field overrides, `"controller.kind" = "mpc"`.
+    #[serde(default)]
+    pub set: std::collections::BTreeMap<String, toml::Value>,
 }
 
 fn default_physics_dt_s() -> f64 {
@@ -540,6 +554,34 @@ impl ObstacleConfig {
     /// Avoidance radius: `avoidance_radius_m` or the collider radius.
     pub fn avoidance_radius(&self) -> f64 {
         self.avoidance_radius_m.unwrap_or(self.radius_m)
+    }
+}
+
+impl Scenario {
+    /// Variant `v` of this scenario: the base with `v.set` applied, validated, without variants.
+    pub fn variant(&self, v: &VariantConfig) -> Result<Scenario, ScenarioError> {
+        let mut base = self.clone();
+        base.variants.clear();
+        let text = resolved_toml(&base).map_err(|message| ScenarioError::Invalid {
+            file: format!("variant {}", v.name),
+            line: 1,
+            column: 1,
+            field: String::new(),
+            message,
+        })?;
+        let overrides: Vec<Override> = v
+            .set
+            .iter()
+            .map(|(path, value)| Override {
+                path: path.clone(),
+                value: value.to_string(),
+            })
+            .collect();
+        let mut s = load_scenario_str(&text, &format!("variant {}", v.name), &overrides)?;
+        if !s.name.ends_with(&format!("/{}", v.name)) {
+            s.name = format!("{}/{}", self.name, v.name);
+        }
+        Ok(s)
     }
 }
 
