@@ -35,15 +35,15 @@
 
 #![warn(missing_docs)]
 
-pub mod scenario;
-pub mod world;
-pub mod hydro;
-pub mod currents;
-pub mod sensing;
-pub mod planning;
-pub mod control;
 pub mod actuation;
+pub mod control;
+pub mod currents;
+pub mod hydro;
 pub mod metrics;
 pub mod output;
-pub mod sim;
+pub mod planning;
 pub mod run;
+pub mod scenario;
+pub mod sensing;
+pub mod sim;
+pub mod world;

@@ -403,9 +403,15 @@ mod tests {
         "#;
         let s: Scenario = toml::from_str(text).unwrap();
         let mut m = Metrics::new(&s, vec![0.0; 2]);
-        for (k, (d, touch)) in [(1.0, false), (0.3, true), (0.29, true), (0.5, false), (0.3, true)]
-            .into_iter()
-            .enumerate()
+        for (k, (d, touch)) in [
+            (1.0, false),
+            (0.3, true),
+            (0.29, true),
+            (0.5, false),
+            (0.3, true),
+        ]
+        .into_iter()
+        .enumerate()
         {
             m.observe_pair(0, k as f64, d, touch);
         }

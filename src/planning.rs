@@ -199,7 +199,11 @@ impl CenterTrajectory {
                 let p = start_m
                     + Vector3::new(speed_mps * t, amplitude_m * (rate_radps * t).sin(), 0.0);
                 let v = if t_s < *end_s {
-                    Vector3::new(*speed_mps, amplitude_m * rate_radps * (rate_radps * t).cos(), 0.0)
+                    Vector3::new(
+                        *speed_mps,
+                        amplitude_m * rate_radps * (rate_radps * t).cos(),
+                        0.0,
+                    )
                 } else {
                     Vector3::zeros()
                 };
@@ -234,7 +238,12 @@ impl CenterTrajectory {
 /// The offsets P_Fi of a formation's members in the formation frame, m.
 pub fn formation_offsets(config: &FormationConfig, members: usize) -> Vec<Vector3<f64>> {
     match config.shape {
-        FormationShape::Offsets => config.offsets_m.iter().copied().map(Vector3::from).collect(),
+        FormationShape::Offsets => config
+            .offsets_m
+            .iter()
+            .copied()
+            .map(Vector3::from)
+            .collect(),
         FormationShape::Triangle => {
             let d = config.side_m.unwrap_or(1.0);
             // Apex ahead on +Y_F, base behind; centroid at the centre.

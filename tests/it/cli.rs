@@ -51,8 +51,12 @@ fn every_bad_scenario_exits_2_with_a_located_message_and_no_panic() {
                 let rest = &l[l.find(&name).unwrap() + name.len()..];
                 let mut parts = rest.split(':');
                 parts.next() == Some("")
-                    && parts.next().is_some_and(|n| n.parse::<usize>().is_ok_and(|n| n > 0))
-                    && parts.next().is_some_and(|n| n.parse::<usize>().is_ok_and(|n| n > 0))
+                    && parts
+                        .next()
+                        .is_some_and(|n| n.parse::<usize>().is_ok_and(|n| n > 0))
+                    && parts
+                        .next()
+                        .is_some_and(|n| n.parse::<usize>().is_ok_and(|n| n > 0))
             }
         });
         assert!(located, "{}: not located: {stderr}", f.display());
@@ -96,7 +100,11 @@ fn deterministic_summary(dir: &Path) -> serde_json::Value {
 #[test]
 fn same_seed_gives_identical_outputs_and_another_seed_differs() {
     let tmp = tempfile::tempdir().unwrap();
-    let (a, b, c) = (tmp.path().join("a"), tmp.path().join("b"), tmp.path().join("c"));
+    let (a, b, c) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
     let file = "scenarios/crossing_obstacle.toml";
     run_to(&a, file, &["--set", "duration_s=6"]);
     run_to(&b, file, &["--set", "duration_s=6"]);
@@ -117,9 +125,21 @@ fn same_seed_gives_identical_outputs_and_another_seed_differs() {
 #[test]
 fn summary_has_the_documented_fields() {
     let tmp = tempfile::tempdir().unwrap();
-    run_to(tmp.path(), "scenarios/crossing_obstacle.toml", &["--set", "duration_s=3"]);
+    run_to(
+        tmp.path(),
+        "scenarios/crossing_obstacle.toml",
+        &["--set", "duration_s=3"],
+    );
     let s = deterministic_summary(tmp.path());
-    for key in ["scenario", "seed", "sim_time_s", "contacts", "min_clearance_m", "robots", "pairs"] {
+    for key in [
+        "scenario",
+        "seed",
+        "sim_time_s",
+        "contacts",
+        "min_clearance_m",
+        "robots",
+        "pairs",
+    ] {
         assert!(s.get(key).is_some(), "summary lacks {key}");
     }
     assert_eq!(s["status"], "complete");
@@ -136,7 +156,15 @@ fn summary_has_the_documented_fields() {
         assert!(r.get(key).is_some(), "robot lacks {key}");
     }
     let p = &s["pairs"][0];
-    for key in ["a", "b", "kind", "min_distance_m", "min_clearance_m", "t_min_s", "contacts"] {
+    for key in [
+        "a",
+        "b",
+        "kind",
+        "min_distance_m",
+        "min_clearance_m",
+        "t_min_s",
+        "contacts",
+    ] {
         assert!(p.get(key).is_some(), "pair lacks {key}");
     }
     assert_eq!(p["kind"], "robot-obstacle");
