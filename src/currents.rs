@@ -32,7 +32,8 @@
 //!    with the retarded state: the latest recorded state (t_e, p_e, v_e) of the source whose image
 //!    has had time to reach p, i.e. (t − t_e) · wave_speed ≥ |p − image(p_e)| (zero-order hold
 //!    between records, so nothing arrives early). The records are a per-robot history covering
-//!    4 r / wave_speed, beyond which an arrived image is outside the kernel's support anyway. A
+//!    5 r / wave_speed plus one older record: an image that arrives later is outside the kernel's
+//!    support anyway (4 r, plus a margin of one radius for the robot's motion in one step). A
 //!    robot's own direct wake is left out when the field is sampled at that robot (its images are
 //!    not). Floor and surface are not mirrored.
 //! 5. **Gusts** (SPEC §3.5): onsets form a Poisson process of rate `rate_hz`; each gust has a random
@@ -471,11 +472,14 @@ impl Wakes {
                 images.push(single(1.0, 0.0, 1.0, -w2, a2));
             }
         }
-        // an image that arrives later than this is outside the kernel's support (see module docs)
+        // The latest arrived record k matters only if its image is within the cutoff; the record
+        // after it has not arrived, so it is younger than (its distance)/c ≤ (cutoff + the step's
+        // motion)/c. Keeping (1.25 cutoff)/c plus one older record covers any step that moves a
+        // robot less than one kernel radius.
         let history_s = if images.is_empty() {
             0.0
         } else {
-            cutoff_m / wave_speed_mps
+            1.25 * cutoff_m / wave_speed_mps
         };
         Self {
             scale: cfg.scale,
@@ -499,8 +503,9 @@ impl Wakes {
                 p: s.position_m,
                 v: s.velocity_mps,
             });
-            while h.len() > 1
-                && h.front()
+            // keep one record older than the horizon: it may be the latest one that has arrived
+            while h.len() > 2
+                && h.get(1)
                     .is_some_and(|r| new_time_s - r.t_s > self.history_s)
             {
                 h.pop_front();
@@ -765,5 +770,55 @@ mod tests {
         assert!((v.norm() - g.active[0].peak_mps.norm()).abs() < 1e-12);
         g.advance_to(3.0 + 1e-9);
         assert!(g.active.is_empty());
+    }
+
+    #[test]
+    fn trimmed_wake_history_gives_the_same_field_as_the_whole_history() {
+        let cfg = WakesConfig {
+            radius_m: 0.3,
+            wave_speed_mps: 0.5,
+            second_order: true,
+            ..Default::default()
+        };
+        let mut trimmed = Wakes::new(&cfg, Some(pool()));
+        let mut whole = trimmed.clone();
+        whole.history_s = f64::INFINITY;
+        let dt = 0.05;
+        let mut worst: f64 = 0.0;
+        let mut peak: f64 = 0.0;
+        for k in 0..600 {
+            let t = k as f64 * dt;
+            // two robots bouncing between the walls at 0.2 m/s, close to them at the turns
+            let sources: Vec<WakeSource> = (0..2)
+                .map(|i| {
+                    let phase = 0.2 * t / 2.9 + 0.37 * i as f64;
+                    let f = phase.fract();
+                    let (x, vx) = if f < 0.5 {
+                        (0.2 + 5.8 * f, 0.2)
+                    } else {
+                        (0.2 + 5.8 * (1.0 - f), -0.2)
+                    };
+                    WakeSource {
+                        position_m: Vector3::new(x, 0.25 + 1.7 * i as f64, -0.5),
+                        velocity_mps: Vector3::new(vx, 0.0, 0.0),
+                    }
+                })
+                .collect();
+            trimmed.record(t, t + dt, &sources);
+            whole.record(t, t + dt, &sources);
+            for px in 0..12 {
+                for py in 0..8 {
+                    let p = Vector3::new(0.05 + 0.29 * px as f64, 0.05 + 0.3 * py as f64, -0.5);
+                    let (da, ra) = trimmed.velocity(&p, t + dt, Some(1));
+                    let (db, rb) = whole.velocity(&p, t + dt, Some(1));
+                    worst = worst.max((da - db).norm()).max((ra - rb).norm());
+                    peak = peak.max(ra.norm());
+                }
+            }
+        }
+        assert_eq!(worst, 0.0);
+        assert!(peak > 1e-3, "reflections seen: {peak}");
+        // the trimmed history stays short: 1.25 · 4 r / c = 3 s of 0.05 s records, plus one
+        assert!(trimmed.histories.iter().all(|h| h.len() <= 62));
     }
 }
