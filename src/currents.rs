@@ -17,8 +17,10 @@
 //!    n, m = 1…max_mode, with u = ∂ψ/∂y, v = −∂ψ/∂x, w = 0. Each mode has a random amplitude
 //!    ∝ U(0.5, 1)/(n² + m²) (larger scales carry more energy), a random phase and a random period
 //!    within ±30 % of `period_s`: a_nm(t) = A_nm cos(2πt/T_nm + φ_nm). The A_nm are normalised so
-//!    that Σ A_nm π√((n/L)² + (m/W)²) = `amplitude_mps`, which bounds the horizontal speed everywhere
-//!    at all times. The field is divergence-free by construction (∂²ψ/∂x∂y − ∂²ψ/∂y∂x = 0), and
+//!    that the RMS horizontal speed over the pool and over time is `amplitude_mps`/√2, as for a
+//!    sinusoid of that amplitude: the modes are orthogonal over the rectangle, so
+//!    ⟨|u|²⟩ = Σ A_nm² k_nm² / 8 with k_nm = π√((n/L)² + (m/W)²). By Cauchy–Schwarz the speed is
+//!    then bounded everywhere by Σ A_nm k_nm ≤ 2·max_mode·`amplitude_mps`. The field is divergence-free by construction (∂²ψ/∂x∂y − ∂²ψ/∂y∂x = 0), and
 //!    the normal flow vanishes on the walls because u ∝ sin(nπx/L) = 0 at x ∈ {0, L} and
 //!    v ∝ sin(mπy/W) = 0 at y ∈ {0, W}. It is uniform in depth and zero outside the pool in plan.
 //!    Open water uses the same modes on the square tile [0, domain_m]²; the series continues
@@ -320,19 +322,22 @@ impl Circulation {
             Vec::with_capacity(count),
             Vec::with_capacity(count),
         );
-        let mut speed_bound = 0.0;
+        let mut mean_square = 0.0;
         for n in 1..=modes {
             for m in 1..=modes {
                 let a = rng.random_range(0.5..1.0) / ((n * n + m * m) as f64);
                 let k = (kx[n - 1].powi(2) + ky[m - 1].powi(2)).sqrt();
-                speed_bound += a * k;
+                // ⟨|u|²⟩ over the rectangle and over time of one mode: A² k² / 8
+                mean_square += a * a * k * k / 8.0;
                 amp.push(a);
                 omega.push(2.0 * PI / (period_s * rng.random_range(0.7..1.3)));
                 phase.push(rng.random_range(0.0..2.0 * PI));
             }
         }
-        let norm = if speed_bound > 0.0 {
-            cfg.amplitude_mps / speed_bound
+        // the modes are orthogonal over the rectangle, so mean squares add; scale them to an RMS
+        // speed of amplitude/√2, as for a sinusoid of that amplitude
+        let norm = if mean_square > 0.0 {
+            cfg.amplitude_mps / (2.0 * mean_square).sqrt()
         } else {
             0.0
         };
@@ -412,6 +417,15 @@ impl Image {
     fn velocity(&self, v: &Vector3<f64>) -> Vector3<f64> {
         Vector3::new(self.sx * v.x, self.sy * v.y, v.z)
     }
+    /// Squared distance from p to the image of the box (lo, hi) (an axis-aligned box again).
+    fn box_distance2(&self, (lo, hi): &(Vector3<f64>, Vector3<f64>), p: &Vector3<f64>) -> f64 {
+        let (a, b) = (self.position(lo), self.position(hi));
+        let gap = |q: f64, u: f64, v: f64| {
+            let (lo, hi) = if u <= v { (u, v) } else { (v, u) };
+            (lo - q).max(q - hi).max(0.0)
+        };
+        gap(p.x, a.x, b.x).powi(2) + gap(p.y, a.y, b.y).powi(2) + gap(p.z, a.z, b.z).powi(2)
+    }
 }
 
 /// Robot wakes with delayed, attenuated wall images.
@@ -427,6 +441,8 @@ struct Wakes {
     images: Vec<Image>,
     /// Per source, oldest first.
     histories: Vec<VecDeque<WakeRecord>>,
+    /// Per source, the (min, max) corners of its recorded positions, m.
+    boxes: Vec<(Vector3<f64>, Vector3<f64>)>,
 }
 
 impl Wakes {
@@ -490,12 +506,15 @@ impl Wakes {
             history_s,
             images,
             histories: Vec::new(),
+            boxes: Vec::new(),
         }
     }
 
     fn record(&mut self, t_s: f64, new_time_s: f64, sources: &[WakeSource]) {
         if self.histories.len() < sources.len() {
             self.histories.resize_with(sources.len(), VecDeque::new);
+            self.boxes
+                .resize(sources.len(), (Vector3::zeros(), Vector3::zeros()));
         }
         for (h, s) in self.histories.iter_mut().zip(sources) {
             h.push_back(WakeRecord {
@@ -510,6 +529,18 @@ impl Wakes {
             {
                 h.pop_front();
             }
+        }
+        if self.images.is_empty() {
+            return;
+        }
+        for (h, b) in self.histories.iter().zip(self.boxes.iter_mut()) {
+            let Some(first) = h.front() else { continue };
+            let mut bb = (first.p, first.p);
+            for r in h {
+                bb.0 = bb.0.inf(&r.p);
+                bb.1 = bb.1.sup(&r.p);
+            }
+            *b = bb;
         }
     }
 
@@ -542,7 +573,14 @@ impl Wakes {
                     direct += self.kernel(p, &r.p, &r.v);
                 }
             }
+            let bb = self.boxes.get(i).copied();
             for img in &self.images {
+                // skip an image whose every recorded position is beyond the kernel's reach
+                if let Some(bb) = bb {
+                    if img.box_distance2(&bb, p) >= self.cutoff2_m2 {
+                        continue;
+                    }
+                }
                 // records are oldest first and "has arrived" holds for a prefix of them as long
                 // as the source moves slower than the wave
                 let arrived = h.partition_point(|r| {
@@ -692,27 +730,34 @@ mod tests {
     }
 
     #[test]
-    fn circulation_speed_never_exceeds_amplitude() {
+    fn circulation_rms_speed_is_amplitude_over_root_two() {
+        let (amplitude_mps, max_mode) = (0.04, 4);
         let cfg = CirculationConfig {
-            amplitude_mps: 0.04,
-            max_mode: 4,
+            amplitude_mps,
+            max_mode,
             period_s: 10.0,
             ..Default::default()
         };
         let mut c = Circulation::new(&cfg, Some(pool()), 7);
-        let mut peak: f64 = 0.0;
-        for step in 0..40 {
-            c.set_time(step as f64 * 0.7);
-            for i in 0..=33 {
-                for j in 0..=22 {
-                    let p = Vector3::new(i as f64 * 0.1, j as f64 * 0.1, -0.5);
-                    peak = peak.max(c.velocity(&p).norm());
+        let (mut sum2, mut count, mut peak) = (0.0, 0usize, 0.0f64);
+        // 2000 s ≈ 200 periods; a 66 × 44 midpoint grid integrates these trig polynomials exactly
+        for step in 0..1000 {
+            c.set_time(step as f64 * 2.0 + 0.3);
+            for i in 0..66 {
+                for j in 0..44 {
+                    let p = Vector3::new((i as f64 + 0.5) * 0.05, (j as f64 + 0.5) * 0.05, -0.5);
+                    let s2 = c.velocity(&p).norm_squared();
+                    sum2 += s2;
+                    peak = peak.max(s2.sqrt());
+                    count += 1;
                 }
             }
         }
-        assert!(peak <= 0.04 + 1e-15, "peak {peak}");
-        // the bound is not vacuous: the field reaches a good part of it
-        assert!(peak > 0.01, "peak {peak}");
+        let rms = (sum2 / count as f64).sqrt();
+        let target = amplitude_mps / 2f64.sqrt();
+        assert!((rms / target - 1.0).abs() < 0.03, "rms {rms} vs {target}");
+        // the Cauchy–Schwarz bound of the module docs
+        assert!(peak <= 2.0 * max_mode as f64 * amplitude_mps, "peak {peak}");
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! sigma_mps = [0.02, 0.02, 0.0]
 //! tau_s = 20.0
 //! [currents.circulation]
-//! amplitude_mps = 0.03
+//! amplitude_mps = 0.02
 //! [currents.wakes]
 //! gain = 0.3
 //! [currents.gusts]
@@ -143,7 +143,9 @@ impl GaussMarkovConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CirculationConfig {
-    /// Bound on the horizontal circulation speed anywhere, at any time, m/s, ≥ 0 (default 0.03).
+    /// Speed amplitude, m/s, ≥ 0 (default 0.02): the RMS horizontal speed over the pool and over
+    /// time is this / √2, as for a sinusoid; the largest local speeds of a long run are about
+    /// 1.7 × it with max_mode 1 and about 3 × it with max_mode 3…5.
     #[serde(default = "default_circ_amplitude_mps")]
     pub amplitude_mps: f64,
     /// Highest mode index n (along x) and m (along y), ≥ 1, ≤ 16 (default 3).
@@ -163,7 +165,7 @@ pub struct CirculationConfig {
 }
 
 fn default_circ_amplitude_mps() -> f64 {
-    0.03
+    0.02
 }
 fn default_circ_max_mode() -> u32 {
     3
@@ -352,9 +354,8 @@ impl CurrentsConfig {
             }
             c.positive("tau_s", g.tau_s);
             if let Some(clamp) = &g.clamp_mps {
-                for i in 0..3 {
+                for (i, (&v, &m)) in clamp.iter().zip(&g.mean_mps).enumerate() {
                     let field = format!("clamp_mps[{i}]");
-                    let (v, m) = (clamp[i], g.mean_mps[i]);
                     if !(v.is_finite() && v > 0.0) {
                         c.push(&field, format!("must be positive, found {v}"));
                     } else if m.is_finite() && v <= m.abs() {

@@ -64,14 +64,16 @@ fn circulation_is_divergence_free() {
     let mut field = CurrentField::new(&circulation_only(amplitude_mps, max_mode), Some(POOL), 9);
     let (l, w) = (POOL.length_m, POOL.width_m);
     // Central differences of step h err by h²/6 · (∂³u/∂x³ + ∂³v/∂y³) + O(h⁴). Every mode
-    // satisfies |∂³u/∂x³| ≤ a_nm k_y k_x³ ≤ a_nm k_nm k_max³ and the modes are normalised so that
-    // Σ a_nm k_nm = amplitude, hence the truncation error is ≤ h²/6 · 2 k_max³ · amplitude, with
-    // k_max = max_mode·π/min(L, W). Rounding adds about 2δ/h with δ ≈ 1e−15 m/s (a sum of 25
-    // modes of size ≤ 0.05 m/s evaluated at arguments up to ~25 rad): 2e−11 at h = 1e−4.
+    // satisfies |∂³u/∂x³| ≤ |a_nm| k_y k_x³ ≤ |a_nm| k_nm k_max³, with k_max = max_mode·π/min(L, W),
+    // and the modes are normalised to an RMS speed of amplitude/√2, so that by Cauchy–Schwarz
+    // Σ |a_nm| k_nm ≤ 2·max_mode·amplitude (module docs). Hence the truncation error is at most
+    // h²/6 · 2 k_max³ · 2·max_mode·amplitude. Rounding adds about 2δ/h with δ ≈ 1e−15 m/s (a sum of
+    // 25 modes of size ≤ 0.5 m/s evaluated at arguments up to ~25 rad): 2e−11 at h = 1e−4.
     let h = 1e-4;
     let k_max = max_mode as f64 * std::f64::consts::PI / l.min(w);
-    let tol = h * h / 6.0 * 2.0 * k_max.powi(3) * amplitude_mps + 2.0 * 1e-15 / h;
-    assert!(tol < 1e-7, "tolerance {tol}");
+    let speed_bound = 2.0 * max_mode as f64 * amplitude_mps;
+    let tol = h * h / 6.0 * 2.0 * k_max.powi(3) * speed_bound + 2.0 * 1e-15 / h;
+    assert!(tol < 1e-6, "tolerance {tol}");
     let mut rng = ChaCha8Rng::seed_from_u64(123);
     let mut strain_peak: f64 = 0.0;
     for step in 0..5 {
