@@ -1,3 +1,4 @@
 //! The one integration-test binary of shoal; each file is a topic.
 
 mod cli;
+mod currents;
