@@ -41,3 +41,9 @@ impl Default for ControllerConfig {
         }
     }
 }
+
+// PLACEHOLDER (scenario work): the controller work replaces this impl block with the real checks.
+impl ControllerConfig {
+    /// Push every semantic problem of `[controller]` onto `issues` (placeholder: checks nothing).
+    pub fn validate(&self, _issues: &mut Vec<super::FieldIssue>) {}
+}

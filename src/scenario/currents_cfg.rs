@@ -49,3 +49,9 @@ pub struct WakesConfig {}
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct GustsConfig {}
+
+// PLACEHOLDER (scenario work): the currents work replaces this impl block with the real checks.
+impl CurrentsConfig {
+    /// Push every semantic problem of `[currents]` onto `issues` (placeholder: checks nothing).
+    pub fn validate(&self, _issues: &mut Vec<super::FieldIssue>) {}
+}

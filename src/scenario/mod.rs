@@ -14,8 +14,11 @@ pub use controller_cfg::{ControllerConfig, ControllerKind};
 pub use currents_cfg::{
     CirculationConfig, CurrentsConfig, GaussMarkovConfig, GustsConfig, SteadyConfig, WakesConfig,
 };
-pub use load::{load_scenario, load_scenario_str, Override, ScenarioError};
-pub use validate::FieldIssue;
+pub use load::{
+    load_scenario, load_scenario_str, resolved_toml, IssueOrigin, Override, ScenarioError,
+    ScenarioIssue,
+};
+pub use validate::{validate, FieldIssue};
 
 use serde::{Deserialize, Serialize};
 
