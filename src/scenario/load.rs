@@ -348,8 +348,11 @@ fn invalid(issues: Vec<ScenarioIssue>) -> ScenarioError {
     ScenarioError::Invalid { issues }
 }
 
-/// Deserialize, returning the failing path, toml's span and serde's message on error.
-fn deserialize(text: &str) -> Result<Scenario, (Vec<Seg>, Option<Range<usize>>, String)> {
+/// A deserialization failure: the failing path, toml's span and serde's message.
+type DeError = (Vec<Seg>, Option<Range<usize>>, String);
+
+/// Deserialize `text` as a [`Scenario`].
+fn deserialize(text: &str) -> Result<Scenario, DeError> {
     let de = toml::de::Deserializer::parse(text)
         .map_err(|e| (Vec::new(), e.span(), e.message().to_string()))?;
     serde_path_to_error::deserialize::<_, Scenario>(de).map_err(|e| {
