@@ -855,13 +855,22 @@ fn humanize(message: &str) -> Human {
     for prefix in ["invalid type: ", "invalid value: "] {
         if let Some(rest) = message.strip_prefix(prefix) {
             if let Some((found, expected)) = rest.rsplit_once(", expected ") {
+                let expected = expected_words(expected);
+                let hint = if found.starts_with("floating point") && expected.contains("whole") {
+                    " (write a whole number without a decimal point)"
+                } else {
+                    ""
+                };
                 return plain(format!(
-                    "expected {}, found {}",
-                    expected_words(expected),
+                    "expected {expected}, found {}{hint}",
                     found_words(found)
                 ));
             }
         }
+    }
+    // toml's own message for a non-string where a named value (an enum) is expected.
+    if message.trim() == "wanted string or table" {
+        return plain("expected one of the allowed names, as a string".to_string());
     }
     if let Some(rest) = message.strip_prefix("invalid length ") {
         if let Some((n, expected)) = rest.split_once(", expected ") {
@@ -965,6 +974,14 @@ mod tests {
         assert!(humanize("unknown variant `opn`, expected `pool` or `open`")
             .message
             .contains("did you mean `open`?"));
+        assert_eq!(
+            humanize("invalid type: floating point `1.0`, expected u64").message,
+            "expected a whole number ≥ 0, found a number 1.0 \
+             (write a whole number without a decimal point)"
+        );
+        assert!(humanize("wanted string or table")
+            .message
+            .contains("allowed names"));
         assert_eq!(
             humanize("invalid length 2, expected an array of length 3").message,
             "expected an array of length 3, found an array of 2 elements"

@@ -373,6 +373,28 @@ proptest! {
         }
     }
 
+    /// The resolved TOML reloads equal for arbitrary finite values (floats print exactly).
+    #[test]
+    fn resolved_round_trip_is_exact(
+        mass in 1e-9f64..1e9,
+        yaw in -100.0f64..100.0,
+        x in 0.15f64..3.15,
+        buoyancy in -1e3f64..1e3,
+        seed in 0u64..(i64::MAX as u64),
+    ) {
+        let overrides = set(&[
+            &format!("robots[0].plant.mass_kg={mass:?}"),
+            &format!("robots[0].yaw_rad={yaw:?}"),
+            &format!("robots[0].start_m[0]={x:?}"),
+            &format!("robots[0].plant.buoyancy_offset_n={buoyancy:?}"),
+            &format!("seed={seed}"),
+        ]);
+        let s = load_scenario_str(MINIMAL, "m.toml", &overrides).unwrap();
+        prop_assert_eq!(s.robots[0].plant.mass_kg, mass);
+        let back = load_scenario_str(&resolved_toml(&s).unwrap(), "r.toml", &[]).unwrap();
+        prop_assert_eq!(back, s);
+    }
+
     /// Random override text never panics either.
     #[test]
     fn random_overrides_never_panic(arg in "[a-z_\\[\\]0-9.]{1,24}=[-a-z0-9.\\[\\], \"{}=]{0,16}") {
