@@ -98,9 +98,9 @@ pub fn run_scenario(
     output::write_atomic(
         &out_dir.join("scenario.toml"),
         crate::scenario::resolved_toml(scenario)
-            .map_err(|message| OutputError::Serialize {
+            .map_err(|e| OutputError::Serialize {
                 what: "scenario.toml".to_string(),
-                message,
+                message: e.to_string(),
             })?
             .as_bytes(),
     )?;

@@ -14,8 +14,11 @@ pub use controller_cfg::{ControllerConfig, ControllerKind};
 pub use currents_cfg::{
     CirculationConfig, CurrentsConfig, GaussMarkovConfig, GustsConfig, SteadyConfig, WakesConfig,
 };
-pub use load::{load_scenario, load_scenario_str, Override, ScenarioError};
-pub use validate::FieldIssue;
+pub use load::{
+    load_scenario, load_scenario_str, resolved_toml, IssueOrigin, Override, ScenarioError,
+    ScenarioIssue,
+};
+pub use validate::{validate, FieldIssue};
 
 use serde::{Deserialize, Serialize};
 
@@ -560,32 +563,30 @@ impl ObstacleConfig {
 impl Scenario {
     /// Variant `v` of this scenario: the base with `v.set` applied, validated, without variants.
     pub fn variant(&self, v: &VariantConfig) -> Result<Scenario, ScenarioError> {
+        let origin = || IssueOrigin::Set {
+            arg: format!("variants `{}`", v.name),
+        };
+        let invalid = |field: &str, message: String| ScenarioError::Invalid {
+            issues: vec![ScenarioIssue {
+                origin: origin(),
+                field: field.to_string(),
+                message,
+            }],
+        };
         let mut base = self.clone();
         base.variants.clear();
-        let text = resolved_toml(&base).map_err(|message| ScenarioError::Invalid {
-            file: format!("variant {}", v.name),
-            line: 1,
-            column: 1,
-            field: String::new(),
-            message,
-        })?;
+        let text = resolved_toml(&base).map_err(|e| invalid("(scenario)", e.to_string()))?;
         let overrides: Vec<Override> = v
             .set
             .iter()
-            .map(|(path, value)| Override {
-                path: path.clone(),
-                value: value.to_string(),
+            .map(|(path, value)| {
+                Override::new(path, &value.to_string()).map_err(|m| invalid(path, m))
             })
-            .collect();
+            .collect::<Result<_, _>>()?;
         let mut s = load_scenario_str(&text, &format!("variant {}", v.name), &overrides)?;
         if !s.name.ends_with(&format!("/{}", v.name)) {
             s.name = format!("{}/{}", self.name, v.name);
         }
         Ok(s)
     }
-}
-
-/// The resolved scenario as TOML (what `shoal run` writes as `scenario.toml`); it loads back equal.
-pub fn resolved_toml(scenario: &Scenario) -> Result<String, String> {
-    toml::to_string_pretty(scenario).map_err(|e| e.to_string())
 }
