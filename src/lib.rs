@@ -5,5 +5,8 @@
 
 #![warn(missing_docs)]
 
+pub mod actuation;
 pub mod control;
+pub mod hydro;
 pub mod scenario;
+pub mod world;

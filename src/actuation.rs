@@ -1,0 +1,271 @@
+//! Actuation: turns a controller's [`Command`] into the wrench applied to the plant, every physics
+//! step (SPEC §2).
+//!
+//! - `direct`: the world-frame command saturated per world axis to `[force_min_n, force_max_n]`,
+//!   the yaw torque to ±`torque_max_nm`, then a first-order lag.
+//! - `x_jets`: the X-shaped vector drive of four water-jets (Fig 1, Fig 4). Jet k sits at body angle
+//!   φ_k = 45° + 90° k on an arm `jet_arm_m`; its thrust on the robot points along the inward
+//!   radial turned by −(−1)^k · `jet_cant_deg` (jets 0 and 2 clockwise, 1 and 3 anticlockwise), so
+//!   equal thrusts cancel in force and in torque, and a cant towards 90° gives surge (body x)
+//!   authority. The 3×4 allocation matrix B maps thrusts to (F_x, F_y, τ_z) in the body frame;
+//!   its rows are orthogonal and its null space is (1, 1, 1, 1). A command (rotated into the body
+//!   frame by −yaw) is allocated by the pseudo-inverse about the base thrust, then shifted along
+//!   the null space to centre it in the jets' box [max(0, base − bound), base + bound]: the command
+//!   is reproduced exactly whenever any thrust set in the box can produce it. Otherwise the
+//!   increments are scaled down uniformly (the wrench keeps its direction) and the step is
+//!   reported as saturated. Each jet then goes through the lag. The drive makes no z force.
+//!   Cant 0° gives no yaw authority and cant 45° no sway authority (all jets along ±x); the
+//!   pseudo-inverse then drops the missing component and reports saturation.
+//!
+//! The lag is discretised exactly for a command held over the step (zero-order hold):
+//! y ← y + (1 − e^(−dt/lag)) (u − y); `lag_s = 0` passes the command through.
+
+use nalgebra::{Matrix3x4, Vector3, Vector4};
+
+use crate::control::Command;
+use crate::scenario::{ActuationConfig, ActuationKind};
+
+/// The wrench actually applied at one physics step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actuation {
+    /// Force in the world frame, N.
+    pub force_world_n: Vector3<f64>,
+    /// Yaw torque, N m.
+    pub torque_z_nm: f64,
+    /// True when the command could not be met (a bound or the allocation clipped it).
+    pub saturated: bool,
+    /// `x_jets`: the four jets' thrusts after the lag, N (`None` for `direct`).
+    pub jet_thrusts_n: Option<[f64; 4]>,
+}
+
+/// The actuator of one robot, with its lag state.
+#[derive(Debug, Clone)]
+pub struct Actuator {
+    cfg: ActuationConfig,
+    /// `direct`: lagged world force and yaw torque.
+    force_n: Vector3<f64>,
+    torque_nm: f64,
+    /// `x_jets`: allocation matrix, its pseudo-inverse and lagged jet thrusts.
+    alloc: Matrix3x4<f64>,
+    alloc_pinv: nalgebra::Matrix4x3<f64>,
+    jets_n: Vector4<f64>,
+}
+
+/// Relative tolerance under which an allocated wrench counts as the commanded one.
+const ALLOC_TOL: f64 = 1e-9;
+
+/// Body angle of jet k, rad.
+pub fn jet_angle_rad(k: usize) -> f64 {
+    (45.0 + 90.0 * k as f64).to_radians()
+}
+
+/// The 3×4 allocation matrix of an X drive: column k is (d_x, d_y, (p × d)_z) of jet k in the
+/// body frame, for unit thrust.
+pub fn allocation_matrix(jet_arm_m: f64, jet_cant_deg: f64) -> Matrix3x4<f64> {
+    let cant = jet_cant_deg.to_radians();
+    Matrix3x4::from_fn(|row, k| {
+        let phi = jet_angle_rad(k);
+        let sign = if k % 2 == 0 { -1.0 } else { 1.0 };
+        let dir = phi + std::f64::consts::PI + sign * cant;
+        let (d, p) = (
+            [dir.cos(), dir.sin()],
+            [jet_arm_m * phi.cos(), jet_arm_m * phi.sin()],
+        );
+        match row {
+            0 => d[0],
+            1 => d[1],
+            _ => p[0] * d[1] - p[1] * d[0],
+        }
+    })
+}
+
+/// Lag factor 1 − e^(−dt/lag) (1 when there is no lag).
+fn lag_factor(lag_s: f64, dt_s: f64) -> f64 {
+    if lag_s > 0.0 {
+        1.0 - (-dt_s / lag_s).exp()
+    } else {
+        1.0
+    }
+}
+
+/// Rotation of a horizontal vector by `yaw_rad` about +z.
+fn rotate_z(v: &Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
+    let (s, c) = yaw_rad.sin_cos();
+    Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
+}
+
+impl Actuator {
+    /// A new actuator at rest: `direct` starts at zero force, `x_jets` with every jet at its base thrust.
+    pub fn new(cfg: &ActuationConfig) -> Self {
+        let alloc = allocation_matrix(cfg.jet_arm_m, cfg.jet_cant_deg);
+        // B has orthogonal rows; the SVD pseudo-inverse also covers the degenerate cants.
+        let alloc_pinv = alloc
+            .pseudo_inverse(1e-9)
+            .unwrap_or_else(|_| nalgebra::Matrix4x3::zeros());
+        Self {
+            cfg: cfg.clone(),
+            force_n: Vector3::zeros(),
+            torque_nm: 0.0,
+            alloc,
+            alloc_pinv,
+            jets_n: Vector4::repeat(cfg.base_thrust_n),
+        }
+    }
+
+    /// The allocation matrix (`x_jets`), thrusts → body (F_x, F_y, τ_z).
+    pub fn allocation(&self) -> &Matrix3x4<f64> {
+        &self.alloc
+    }
+
+    /// The jets' thrust targets for a body-frame wrench `(f_x, f_y, τ_z)` before the lag, and
+    /// whether the wrench had to be cut.
+    pub fn allocate(&self, wrench_body: &Vector3<f64>) -> ([f64; 4], bool) {
+        let base = self.cfg.base_thrust_n;
+        let lo = (base - self.cfg.jet_bound_n).max(0.0) - base;
+        let hi = self.cfg.jet_bound_n;
+        let mut delta = self.alloc_pinv * wrench_body;
+        // Components of the command outside B's range cannot be produced at all.
+        let reproduced = self.alloc * delta;
+        let scale = wrench_body.norm().max(1e-12);
+        let mut saturated = (reproduced - wrench_body).norm() > ALLOC_TOL * scale.max(1.0);
+        let spread = delta.max() - delta.min();
+        if spread > hi - lo {
+            saturated = true;
+            let k = if spread > 0.0 {
+                (hi - lo) / spread
+            } else {
+                0.0
+            };
+            delta *= k;
+        }
+        // Null-space shift that centres the increments in the box.
+        let shift = 0.5 * (lo + hi) - 0.5 * (delta.max() + delta.min());
+        let mut out = [0.0; 4];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = (base + delta[k] + shift).clamp(base + lo, base + hi);
+        }
+        (out, saturated)
+    }
+
+    /// One physics step of `dt_s`: the wrench produced for `command` (world frame) at yaw `yaw_rad`.
+    pub fn actuate(&mut self, command: &Command, yaw_rad: f64, dt_s: f64) -> Actuation {
+        let alpha = lag_factor(self.cfg.lag_s, dt_s);
+        let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
+        let cmd_force = command.force_n.map(finite);
+        let cmd_torque = finite(command.torque_z_nm);
+        match self.cfg.kind {
+            ActuationKind::Direct => {
+                let mut saturated = false;
+                let target = Vector3::from_fn(|k, _| {
+                    let lo = self.cfg.force_min_n[k];
+                    let hi = self.cfg.force_max_n[k].max(lo);
+                    let v = cmd_force[k].clamp(lo, hi);
+                    saturated |= v != cmd_force[k];
+                    v
+                });
+                let tmax = self.cfg.torque_max_nm.abs();
+                let torque = cmd_torque.clamp(-tmax, tmax);
+                saturated |= torque != cmd_torque;
+                self.force_n += alpha * (target - self.force_n);
+                self.torque_nm += alpha * (torque - self.torque_nm);
+                Actuation {
+                    force_world_n: self.force_n,
+                    torque_z_nm: self.torque_nm,
+                    saturated,
+                    jet_thrusts_n: None,
+                }
+            }
+            ActuationKind::XJets => {
+                let body = rotate_z(&cmd_force, -yaw_rad);
+                let (target, saturated) = self.allocate(&Vector3::new(body.x, body.y, cmd_torque));
+                for k in 0..4 {
+                    self.jets_n[k] += alpha * (target[k] - self.jets_n[k]);
+                }
+                let wrench = self.alloc * self.jets_n;
+                let force_world = rotate_z(&Vector3::new(wrench.x, wrench.y, 0.0), yaw_rad);
+                Actuation {
+                    force_world_n: force_world,
+                    torque_z_nm: wrench.z,
+                    saturated,
+                    jet_thrusts_n: Some([
+                        self.jets_n[0],
+                        self.jets_n[1],
+                        self.jets_n[2],
+                        self.jets_n[3],
+                    ]),
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn jets(cant: f64) -> ActuationConfig {
+        ActuationConfig {
+            kind: ActuationKind::XJets,
+            lag_s: 0.0,
+            jet_cant_deg: cant,
+            ..ActuationConfig::default()
+        }
+    }
+
+    #[test]
+    fn rows_are_orthogonal_and_base_is_null() {
+        let b = allocation_matrix(0.15, 15.0);
+        let bbt = b * b.transpose();
+        for i in 0..3 {
+            for j in 0..3 {
+                if i != j {
+                    assert!(bbt[(i, j)].abs() < 1e-12);
+                }
+            }
+        }
+        assert!((b * Vector4::repeat(1.7)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn cant_45_has_no_sway_authority() {
+        let a = Actuator::new(&jets(45.0));
+        let (t, sat) = a.allocate(&Vector3::new(0.0, 0.3, 0.0));
+        assert!(sat);
+        let w = a.allocation() * Vector4::from(t);
+        assert!(w.y.abs() < 1e-12);
+        let (_, sat) = a.allocate(&Vector3::new(0.5, 0.0, 0.02));
+        assert!(!sat);
+    }
+
+    #[test]
+    fn x_jets_rotate_command_into_body_frame() {
+        let mut a = Actuator::new(&jets(15.0));
+        let cmd = Command {
+            force_n: Vector3::new(0.0, 0.5, 0.0),
+            torque_z_nm: 0.0,
+        };
+        let out = a.actuate(&cmd, std::f64::consts::FRAC_PI_2, 0.005);
+        assert!(!out.saturated);
+        assert!((out.force_world_n - cmd.force_n).norm() < 1e-12);
+    }
+
+    #[test]
+    fn direct_saturates_per_axis() {
+        let cfg = ActuationConfig {
+            lag_s: 0.0,
+            ..ActuationConfig::default()
+        };
+        let mut a = Actuator::new(&cfg);
+        let out = a.actuate(
+            &Command {
+                force_n: Vector3::new(3.0, -0.5, -9.0),
+                torque_z_nm: 1.0,
+            },
+            0.3,
+            0.005,
+        );
+        assert!(out.saturated);
+        assert_eq!(out.force_world_n, Vector3::new(1.5, -0.5, -1.5));
+        assert_eq!(out.torque_z_nm, 0.2);
+    }
+}

@@ -1,0 +1,823 @@
+//! The physics world: rapier3d rigid bodies, our hydrodynamics, moving obstacles, and
+//! per-physics-step contact / distance checks with parry (SPEC §1–4).
+//!
+//! This is the only module that touches rapier; glam (rapier's f32 math) ↔ nalgebra f64 happens
+//! in [`to_glam`] / [`from_glam`] only.
+//!
+//! # Model
+//! - rapier's gravity is zero: we apply weight W = m g and buoyancy B = W + `buoyancy_offset_n`
+//!   ourselves (neutral by default, so the net vertical force is exactly 0). The water surface is
+//!   not a boundary: buoyancy does not change near z = 0.
+//! - A pool has a static floor (z = −depth) and four static walls (x = 0, x = length, y = 0,
+//!   y = width), cuboids outside the water rising [`WALL_TOP_M`] above the surface; open water has
+//!   none.
+//! - Each robot is a dynamic body with a ball collider of `collision_radius_m` (density 0: the mass
+//!   comes from the plant), roll and pitch locked, yaw inertia I_z. rapier's mass is
+//!   m + m_a,xy (x and y added masses must be equal). For z the applied force is scaled by
+//!   (m + m_a,xy)/(m + m_a,z) so the free z dynamics see the effective mass m + m_a,z; contact
+//!   impulses along z still see m + m_a,xy.
+//! - Hydrodynamic damping acts on the velocity relative to the water, per body axis and in yaw,
+//!   implicitly (see [`crate::hydro`]): every step the user forces are reset and the wrench
+//!   (actuation + B − W + implicit damping) is applied afresh.
+//! - Obstacles are kinematic position-based bodies driven by their [`ObstaclePath`]; their
+//!   reported velocity is the path's analytic one. Colliders: ball or vertical cylinder.
+//! - Contacts: rapier resolves them (friction [`FRICTION`], no restitution). After every step each
+//!   robot–robot, robot–obstacle and robot–wall pair is measured with parry on the colliders'
+//!   actual shapes and poses ([`PairSample`]).
+//!
+//! # Choice of the physics step
+//! Stopping distance of a coasting default robot (m + m_a = 10 kg, b = 2 N s/m, c = 18 N s²/m²)
+//! against the closed form (m/c) ln(1 + c v0/b), integrated in this world until v < 1e-4 m/s plus
+//! the linear tail m v / b (`tests/it/physics.rs`, `dt_error_table`, ignored):
+//!
+//! | dt (s) | v0 = 0.5 m/s (0.94710 m) | v0 = 1.0 m/s (1.27921 m) |
+//! |---|---|---|
+//! | 0.01  | see below | see below |
+//! | 0.005 | see below | see below |
+//! | 0.002 | see below | see below |
+//!
+//! (table filled from the measurement; see the crate's report)
+
+mod obstacles;
+
+pub use obstacles::{ObstaclePath, PathError};
+
+use nalgebra::Vector3;
+use rapier3d::parry::query;
+use rapier3d::parry::shape::Shape;
+use rapier3d::prelude::{
+    ColliderBuilder, ColliderHandle, LockedAxes, MassProperties, PhysicsWorld, Pose,
+    RigidBodyBuilder, RigidBodyHandle, Vector as GVec,
+};
+
+use crate::hydro::Hydro;
+use crate::scenario::{ObstacleShape, PoolBounds, Scenario};
+
+/// Half thickness of the pool's floor and wall cuboids, m.
+pub const WALL_HALF_THICKNESS_M: f64 = 0.25;
+/// Height of the walls above the water surface, m.
+pub const WALL_TOP_M: f64 = 0.5;
+/// Friction coefficient of every collider (wet shells slide).
+pub const FRICTION: f64 = 0.1;
+/// Surface distance under which a pair counts as touching, m.
+pub const TOUCH_TOLERANCE_M: f64 = 1e-6;
+/// Names of the pool's walls, by the wall index used in [`PairSample::b`] for
+/// [`PairKind::RobotWall`].
+pub const WALL_NAMES: [&str; 5] = ["floor", "west", "east", "south", "north"];
+/// Default cylinder height of an obstacle, m.
+const DEFAULT_CYLINDER_HEIGHT_M: f64 = 0.3;
+
+/// nalgebra f64 → glam f32 (rapier's math). The only place that converts this way.
+pub fn to_glam(v: &Vector3<f64>) -> GVec {
+    GVec::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+/// glam f32 (rapier's math) → nalgebra f64. The only place that converts this way.
+pub fn from_glam(v: GVec) -> Vector3<f64> {
+    Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
+}
+
+/// Why a world cannot be built from a scenario.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorldError {
+    /// The physics step is not a positive finite number.
+    #[error("physics_dt_s must be > 0 and finite, got {0}")]
+    PhysicsDt(f64),
+    /// A robot's plant parameters cannot be simulated.
+    #[error("robots[{robot}].plant: {message}")]
+    Plant {
+        /// Robot index.
+        robot: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A robot starts outside the pool's water volume.
+    #[error("robots[{robot}].start_m {start_m:?} is outside the pool (0..{length_m}, 0..{width_m}, -{depth_m}..)")]
+    OutsidePool {
+        /// Robot index.
+        robot: usize,
+        /// Its start, m.
+        start_m: [f64; 3],
+        /// Pool length, m.
+        length_m: f64,
+        /// Pool width, m.
+        width_m: f64,
+        /// Pool depth, m.
+        depth_m: f64,
+    },
+    /// An obstacle cannot be built.
+    #[error("obstacles[{obstacle}]: {message}")]
+    Obstacle {
+        /// Obstacle index.
+        obstacle: usize,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Kinematic state of a body in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyState {
+    /// Position of the centre, m.
+    pub position_m: Vector3<f64>,
+    /// Velocity, m/s.
+    pub velocity_mps: Vector3<f64>,
+    /// Yaw about +z, rad, in (−π, π].
+    pub yaw_rad: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
+}
+
+impl BodyState {
+    /// All zeros (returned for an index out of range).
+    pub const ZERO: BodyState = BodyState {
+        position_m: Vector3::new(0.0, 0.0, 0.0),
+        velocity_mps: Vector3::new(0.0, 0.0, 0.0),
+        yaw_rad: 0.0,
+        yaw_rate_radps: 0.0,
+    };
+}
+
+/// What a [`PairSample`] pairs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PairKind {
+    /// Robot `a` and robot `b` (a < b).
+    RobotRobot,
+    /// Robot `a` and obstacle `b`.
+    RobotObstacle,
+    /// Robot `a` and pool wall `b` (index into [`WALL_NAMES`]).
+    RobotWall,
+}
+
+/// One pair measured with parry after a physics step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairSample {
+    /// Robot index.
+    pub a: usize,
+    /// Robot, obstacle or wall index, by `kind`.
+    pub b: usize,
+    /// What is paired.
+    pub kind: PairKind,
+    /// Centre-to-centre distance, m (robot–wall: robot centre to the wall's inner face).
+    pub centre_distance_m: f64,
+    /// Distance between the collider surfaces, m (parry); negative: penetration depth.
+    pub surface_distance_m: f64,
+    /// Intersecting, or surfaces within [`TOUCH_TOLERANCE_M`].
+    pub touching: bool,
+}
+
+#[derive(Debug, Clone)]
+struct RobotBody {
+    body: RigidBodyHandle,
+    collider: ColliderHandle,
+    hydro: Hydro,
+    /// (m + m_a,xy)/(m + m_a,z): scale of the applied z force.
+    z_force_scale: f64,
+}
+
+#[derive(Debug, Clone)]
+struct ObstacleBody {
+    body: RigidBodyHandle,
+    collider: ColliderHandle,
+    path: ObstaclePath,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Wall {
+    collider: ColliderHandle,
+    /// Inner face: a point on it and its normal into the water.
+    point: Vector3<f64>,
+    normal: Vector3<f64>,
+}
+
+/// The physics world of one run.
+pub struct World {
+    phys: PhysicsWorld,
+    dt_s: f64,
+    steps: u64,
+    robots: Vec<RobotBody>,
+    obstacles: Vec<ObstacleBody>,
+    walls: Vec<Wall>,
+    samples: Vec<PairSample>,
+    query_fallbacks: u64,
+}
+
+impl std::fmt::Debug for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World")
+            .field("dt_s", &self.dt_s)
+            .field("steps", &self.steps)
+            .field("robots", &self.robots.len())
+            .field("obstacles", &self.obstacles.len())
+            .field("walls", &self.walls.len())
+            .finish()
+    }
+}
+
+fn check_plant(i: usize, r: &crate::scenario::RobotConfig) -> Result<(), WorldError> {
+    let p = &r.plant;
+    let err = |message: String| WorldError::Plant { robot: i, message };
+    let pos = |v: f64| v.is_finite() && v > 0.0;
+    let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+    if !pos(p.mass_kg) {
+        return Err(err(format!("mass_kg must be > 0, got {}", p.mass_kg)));
+    }
+    if !p.added_mass_kg.iter().all(|&v| nonneg(v)) {
+        return Err(err("added_mass_kg must be ≥ 0".into()));
+    }
+    if (p.added_mass_kg[0] - p.added_mass_kg[1]).abs() > 1e-9 {
+        return Err(err(format!(
+            "added_mass_kg x and y must be equal (axisymmetric shell), got {} and {}",
+            p.added_mass_kg[0], p.added_mass_kg[1]
+        )));
+    }
+    if !pos(p.yaw_inertia_kgm2) {
+        return Err(err("yaw_inertia_kgm2 must be > 0".into()));
+    }
+    let mut damping = p
+        .linear_damping_nspm
+        .into_iter()
+        .chain(p.quadratic_damping_ns2pm2)
+        .chain([p.yaw_linear_damping_nms, p.yaw_quadratic_damping_nms2]);
+    if !damping.all(nonneg) {
+        return Err(err("damping coefficients must be ≥ 0".into()));
+    }
+    if !p.buoyancy_offset_n.is_finite() {
+        return Err(err("buoyancy_offset_n must be finite".into()));
+    }
+    if !pos(p.collision_radius_m) {
+        return Err(err("collision_radius_m must be > 0".into()));
+    }
+    if !r.start_m.iter().all(|v| v.is_finite()) || !r.yaw_rad.is_finite() {
+        return Err(WorldError::Plant {
+            robot: i,
+            message: "start_m and yaw_rad must be finite".into(),
+        });
+    }
+    Ok(())
+}
+
+/// Yaw of a rotation about +z (the x axis's heading).
+fn yaw_of(rot: &rapier3d::prelude::Rotation) -> f64 {
+    let x = *rot * GVec::X;
+    f64::from(x.y).atan2(f64::from(x.x))
+}
+
+/// Rotate by `yaw_rad` about +z.
+fn rotate_z(v: &Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
+    let (s, c) = yaw_rad.sin_cos();
+    Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
+}
+
+/// Surface distance (negative when penetrating) and touching, or `None` if parry cannot answer.
+fn measure(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape) -> Option<(f64, bool)> {
+    let intersecting = query::intersection_test(p1, s1, p2, s2).ok()?.intersecting;
+    let dist = if intersecting {
+        query::contact(p1, s1, p2, s2, 0.0)
+            .ok()
+            .flatten()
+            .map_or(0.0, |c| f64::from(c.dist).min(0.0))
+    } else {
+        f64::from(query::distance(p1, s1, p2, s2).ok()?.distance)
+    };
+    Some((dist, intersecting || dist <= TOUCH_TOLERANCE_M))
+}
+
+impl World {
+    /// Build the world of `scenario`: pool, robots at their starts, obstacles at their path starts.
+    pub fn new(scenario: &Scenario) -> Result<World, WorldError> {
+        let dt_s = scenario.physics_dt_s;
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(WorldError::PhysicsDt(dt_s));
+        }
+        let mut phys = PhysicsWorld::new();
+        phys.gravity = GVec::ZERO;
+        phys.integration_parameters.dt = dt_s as f32;
+
+        let bounds = scenario.pool.bounds();
+        let mut walls = Vec::new();
+        if let Some(b) = bounds {
+            walls = Self::build_pool(&mut phys, &b);
+        }
+
+        let mut robots = Vec::with_capacity(scenario.robots.len());
+        for (i, r) in scenario.robots.iter().enumerate() {
+            check_plant(i, r)?;
+            if let Some(b) = bounds {
+                let [x, y, z] = r.start_m;
+                if !(0.0..=b.length_m).contains(&x)
+                    || !(0.0..=b.width_m).contains(&y)
+                    || z < -b.depth_m
+                {
+                    return Err(WorldError::OutsidePool {
+                        robot: i,
+                        start_m: r.start_m,
+                        length_m: b.length_m,
+                        width_m: b.width_m,
+                        depth_m: b.depth_m,
+                    });
+                }
+            }
+            let hydro = Hydro::from_plant(&r.plant);
+            let m_xy = hydro.effective_mass_kg[0];
+            let iz = r.plant.yaw_inertia_kgm2 as f32;
+            let body = RigidBodyBuilder::dynamic()
+                .translation(to_glam(&Vector3::from(r.start_m)))
+                .rotation(GVec::new(0.0, 0.0, r.yaw_rad as f32))
+                .locked_axes(LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y)
+                .additional_mass_properties(MassProperties::new(
+                    GVec::ZERO,
+                    m_xy as f32,
+                    GVec::splat(iz),
+                ))
+                .linear_damping(0.0)
+                .angular_damping(0.0)
+                .can_sleep(false);
+            let collider = ColliderBuilder::ball(r.plant.collision_radius_m as f32)
+                .density(0.0)
+                .friction(FRICTION as f32)
+                .restitution(0.0);
+            let (body, collider) = phys.insert(body, collider);
+            robots.push(RobotBody {
+                body,
+                collider,
+                hydro,
+                z_force_scale: m_xy / hydro.effective_mass_kg[2],
+            });
+        }
+
+        let mut obstacles = Vec::with_capacity(scenario.obstacles.len());
+        for (j, o) in scenario.obstacles.iter().enumerate() {
+            let err = |message: String| WorldError::Obstacle {
+                obstacle: j,
+                message,
+            };
+            if !(o.radius_m.is_finite() && o.radius_m > 0.0) {
+                return Err(err(format!("radius_m must be > 0, got {}", o.radius_m)));
+            }
+            let path = ObstaclePath::new(&o.path, scenario.seed, j)
+                .map_err(|e| err(format!("path: {e}")))?;
+            let collider = match o.shape {
+                ObstacleShape::Ball => ColliderBuilder::ball(o.radius_m as f32),
+                ObstacleShape::Cylinder => {
+                    let h = o.height_m.unwrap_or(DEFAULT_CYLINDER_HEIGHT_M);
+                    if !(h.is_finite() && h > 0.0) {
+                        return Err(err(format!("height_m must be > 0, got {h}")));
+                    }
+                    // parry's cylinder axis is +y; turn it to +z.
+                    ColliderBuilder::cylinder(0.5 * h as f32, o.radius_m as f32)
+                        .rotation(GVec::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+                }
+            }
+            .density(0.0)
+            .friction(FRICTION as f32)
+            .restitution(0.0);
+            let body = RigidBodyBuilder::kinematic_position_based()
+                .translation(to_glam(&path.position_m()))
+                .can_sleep(false);
+            let (body, collider) = phys.insert(body, collider);
+            obstacles.push(ObstacleBody {
+                body,
+                collider,
+                path,
+            });
+        }
+
+        let mut world = World {
+            phys,
+            dt_s,
+            steps: 0,
+            robots,
+            obstacles,
+            walls,
+            samples: Vec::new(),
+            query_fallbacks: 0,
+        };
+        // Colliders' world poses are synchronised by the pipeline; a collision-only pass makes
+        // the first samples valid before any step.
+        world.phys.detect_collisions(&(), &());
+        world.measure_pairs();
+        Ok(world)
+    }
+
+    fn build_pool(phys: &mut PhysicsWorld, b: &PoolBounds) -> Vec<Wall> {
+        let t = WALL_HALF_THICKNESS_M;
+        let (l, w, d) = (b.length_m, b.width_m, b.depth_m);
+        let z_lo = -d - 2.0 * t;
+        let zc = 0.5 * (WALL_TOP_M + z_lo);
+        let hz = 0.5 * (WALL_TOP_M - z_lo);
+        // (centre, half extents, inner-face point, inward normal), in WALL_NAMES order.
+        let specs = [
+            (
+                [0.5 * l, 0.5 * w, -d - t],
+                [0.5 * l + 2.0 * t, 0.5 * w + 2.0 * t, t],
+                [0.0, 0.0, -d],
+                [0.0, 0.0, 1.0],
+            ),
+            (
+                [-t, 0.5 * w, zc],
+                [t, 0.5 * w + 2.0 * t, hz],
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+            ),
+            (
+                [l + t, 0.5 * w, zc],
+                [t, 0.5 * w + 2.0 * t, hz],
+                [l, 0.0, 0.0],
+                [-1.0, 0.0, 0.0],
+            ),
+            (
+                [0.5 * l, -t, zc],
+                [0.5 * l + 2.0 * t, t, hz],
+                [0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+            ),
+            (
+                [0.5 * l, w + t, zc],
+                [0.5 * l + 2.0 * t, t, hz],
+                [0.0, w, 0.0],
+                [0.0, -1.0, 0.0],
+            ),
+        ];
+        specs
+            .iter()
+            .map(|(c, h, p, n)| {
+                let collider = ColliderBuilder::cuboid(h[0] as f32, h[1] as f32, h[2] as f32)
+                    .translation(to_glam(&Vector3::from(*c)))
+                    .friction(FRICTION as f32)
+                    .restitution(0.0);
+                Wall {
+                    collider: phys.insert_collider(collider, None),
+                    point: Vector3::from(*p),
+                    normal: Vector3::from(*n),
+                }
+            })
+            .collect()
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.dt_s
+    }
+
+    /// Physics step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// Physics steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.steps
+    }
+
+    /// Number of robots.
+    pub fn robot_count(&self) -> usize {
+        self.robots.len()
+    }
+
+    /// Number of obstacles.
+    pub fn obstacle_count(&self) -> usize {
+        self.obstacles.len()
+    }
+
+    /// Number of pool walls (5 with the floor, 0 in open water).
+    pub fn wall_count(&self) -> usize {
+        self.walls.len()
+    }
+
+    /// Times parry could not answer a pair query and a centre-based estimate was used.
+    pub fn query_fallbacks(&self) -> u64 {
+        self.query_fallbacks
+    }
+
+    /// State of robot `i` ([`BodyState::ZERO`] if out of range).
+    pub fn robot_state(&self, i: usize) -> BodyState {
+        let Some(rb) = self
+            .robots
+            .get(i)
+            .and_then(|r| self.phys.bodies.get(r.body))
+        else {
+            return BodyState::ZERO;
+        };
+        BodyState {
+            position_m: from_glam(rb.translation()),
+            velocity_mps: from_glam(rb.linvel()),
+            yaw_rad: yaw_of(rb.rotation()),
+            yaw_rate_radps: f64::from(rb.angvel().z),
+        }
+    }
+
+    /// State of obstacle `j` from its path, exact in f64 ([`BodyState::ZERO`] if out of range).
+    pub fn obstacle_state(&self, j: usize) -> BodyState {
+        let Some(o) = self.obstacles.get(j) else {
+            return BodyState::ZERO;
+        };
+        BodyState {
+            position_m: o.path.position_m(),
+            velocity_mps: o.path.velocity_mps(),
+            yaw_rad: 0.0,
+            yaw_rate_radps: 0.0,
+        }
+    }
+
+    /// Set robot `i`'s velocity and yaw rate (initial conditions, tests). Ignored if out of range.
+    pub fn set_robot_velocity(
+        &mut self,
+        i: usize,
+        velocity_mps: &Vector3<f64>,
+        yaw_rate_radps: f64,
+    ) {
+        if let Some(rb) = self
+            .robots
+            .get(i)
+            .and_then(|r| self.phys.bodies.get_mut(r.body))
+        {
+            rb.set_linvel(to_glam(velocity_mps), true);
+            rb.set_angvel(GVec::new(0.0, 0.0, yaw_rate_radps as f32), true);
+        }
+    }
+
+    /// The pair samples of the last step (or of the initial poses before any step).
+    ///
+    /// Order: robot–robot pairs (a < b, lexicographic), then robot–obstacle pairs (robot-major),
+    /// then robot–wall pairs (robot-major, walls in [`WALL_NAMES`] order).
+    pub fn pair_samples(&self) -> &[PairSample] {
+        &self.samples
+    }
+
+    /// Index in [`Self::pair_samples`] of robots `a` and `b` (any order, a ≠ b).
+    pub fn robot_pair_index(&self, a: usize, b: usize) -> Option<usize> {
+        let n = self.robots.len();
+        let (i, j) = (a.min(b), a.max(b));
+        (i != j && j < n).then(|| i * n - i * (i + 1) / 2 + (j - i - 1))
+    }
+
+    /// Index in [`Self::pair_samples`] of robot `a` and obstacle `b`.
+    pub fn robot_obstacle_index(&self, a: usize, b: usize) -> Option<usize> {
+        let n = self.robots.len();
+        let m = self.obstacles.len();
+        (a < n && b < m).then(|| n * (n.saturating_sub(1)) / 2 + a * m + b)
+    }
+
+    /// Index in [`Self::pair_samples`] of robot `a` and wall `w`.
+    pub fn robot_wall_index(&self, a: usize, w: usize) -> Option<usize> {
+        let n = self.robots.len();
+        let (m, k) = (self.obstacles.len(), self.walls.len());
+        (a < n && w < k).then(|| n * (n.saturating_sub(1)) / 2 + n * m + a * k + w)
+    }
+
+    /// One physics step: `wrenches[i]` = (world force N, yaw torque N m) for robot i (after
+    /// actuation), `currents[i]` = water velocity at robot i (m/s). Missing entries count as zero,
+    /// non-finite components as zero. Moves the obstacles, steps rapier, then measures every pair
+    /// with parry and returns the samples (order: [`Self::pair_samples`]).
+    pub fn step(
+        &mut self,
+        wrenches: &[(Vector3<f64>, f64)],
+        currents: &[Vector3<f64>],
+    ) -> &[PairSample] {
+        let dt = self.dt_s;
+        let clean = |v: f64| if v.is_finite() { v } else { 0.0 };
+        for (i, robot) in self.robots.iter().enumerate() {
+            let Some(rb) = self.phys.bodies.get_mut(robot.body) else {
+                continue;
+            };
+            let (force_w, torque) = wrenches
+                .get(i)
+                .map_or((Vector3::zeros(), 0.0), |(f, t)| (f.map(clean), clean(*t)));
+            let current_w = currents.get(i).map_or(Vector3::zeros(), |c| c.map(clean));
+            let yaw = yaw_of(rb.rotation());
+            let v_w = from_glam(rb.linvel());
+            let r = f64::from(rb.angvel().z);
+            let h = &robot.hydro;
+
+            // Body frame: rotate world vectors by −yaw.
+            let v_b = rotate_z(&v_w, -yaw);
+            let c_b = rotate_z(&current_w, -yaw);
+            let f_b = rotate_z(&force_w, -yaw) + Vector3::new(0.0, 0.0, h.net_buoyancy_n());
+            let mut total_b = f_b + h.implicit_damping_body_n(&v_b, &c_b, &f_b, dt);
+            total_b.z *= robot.z_force_scale;
+            let total_torque = torque + h.implicit_yaw_damping_nm(r, torque, dt);
+
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            rb.add_force(to_glam(&rotate_z(&total_b, yaw)), true);
+            rb.add_torque(GVec::new(0.0, 0.0, total_torque as f32), true);
+        }
+        for o in &mut self.obstacles {
+            let jumped = o.path.advance(dt);
+            let target = to_glam(&o.path.position_m());
+            if let Some(rb) = self.phys.bodies.get_mut(o.body) {
+                if jumped {
+                    rb.set_position(Pose::from_translation(target), true);
+                } else {
+                    rb.set_next_kinematic_translation(target);
+                }
+            }
+        }
+        self.phys.step();
+        self.steps += 1;
+        self.measure_pairs();
+        &self.samples
+    }
+
+    fn measure_pairs(&mut self) {
+        self.samples.clear();
+        let n = self.robots.len();
+        let cols = &self.phys.colliders;
+        let mut fallbacks = 0;
+        let mut push = |a: usize,
+                        b: usize,
+                        kind: PairKind,
+                        c1: ColliderHandle,
+                        c2: ColliderHandle,
+                        centre: f64,
+                        approx: f64,
+                        samples: &mut Vec<PairSample>| {
+            let (Some(k1), Some(k2)) = (cols.get(c1), cols.get(c2)) else {
+                return;
+            };
+            let (surface, touching) = measure(k1.position(), k1.shape(), k2.position(), k2.shape())
+                .unwrap_or_else(|| {
+                    fallbacks += 1;
+                    (approx, approx <= TOUCH_TOLERANCE_M)
+                });
+            samples.push(PairSample {
+                a,
+                b,
+                kind,
+                centre_distance_m: centre,
+                surface_distance_m: surface,
+                touching,
+            });
+        };
+        let centre = |c: ColliderHandle| {
+            cols.get(c)
+                .map_or(Vector3::zeros(), |k| from_glam(k.translation()))
+        };
+        let radius = |c: ColliderHandle| {
+            cols.get(c)
+                .and_then(|k| k.shape().as_ball().map(|b| f64::from(b.radius)))
+                .unwrap_or(0.0)
+        };
+        let mut samples = std::mem::take(&mut self.samples);
+        for i in 0..n {
+            for j in i + 1..n {
+                let (ci, cj) = (self.robots[i].collider, self.robots[j].collider);
+                let d = (centre(ci) - centre(cj)).norm();
+                let approx = d - radius(ci) - radius(cj);
+                push(i, j, PairKind::RobotRobot, ci, cj, d, approx, &mut samples);
+            }
+        }
+        for i in 0..n {
+            for (j, o) in self.obstacles.iter().enumerate() {
+                let ci = self.robots[i].collider;
+                let d = (centre(ci) - centre(o.collider)).norm();
+                let approx = d - radius(ci) - radius(o.collider);
+                push(
+                    i,
+                    j,
+                    PairKind::RobotObstacle,
+                    ci,
+                    o.collider,
+                    d,
+                    approx,
+                    &mut samples,
+                );
+            }
+        }
+        for i in 0..n {
+            for (w, wall) in self.walls.iter().enumerate() {
+                let ci = self.robots[i].collider;
+                let d = (centre(ci) - wall.point).dot(&wall.normal);
+                let approx = d - radius(ci);
+                push(
+                    i,
+                    w,
+                    PairKind::RobotWall,
+                    ci,
+                    wall.collider,
+                    d,
+                    approx,
+                    &mut samples,
+                );
+            }
+        }
+        self.samples = samples;
+        self.query_fallbacks += fallbacks;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(toml_text: &str) -> Scenario {
+        toml::from_str(toml_text).unwrap()
+    }
+
+    #[test]
+    fn free_body_velocity_update_is_exact() {
+        // With no damping, rapier must give v + dt F / m exactly (to f32), which the implicit
+        // damping relies on.
+        let s = scenario(
+            r#"
+            name = "t"
+            duration_s = 1.0
+            pool = { kind = "open" }
+            [[robots]]
+            start_m = [0.0, 0.0, -0.5]
+            plant = { linear_damping_nspm = [0.0, 0.0, 0.0], quadratic_damping_ns2pm2 = [0.0, 0.0, 0.0], yaw_linear_damping_nms = 0.0, yaw_quadratic_damping_nms2 = 0.0, added_mass_kg = [3.5, 3.5, 1.5] }
+            "#,
+        );
+        let mut w = World::new(&s).unwrap();
+        for _ in 0..200 {
+            w.step(&[(Vector3::new(1.0, -0.5, 0.8), 0.01)], &[]);
+        }
+        let st = w.robot_state(0);
+        assert!(
+            (st.velocity_mps.x - 0.1).abs() < 1e-5,
+            "{}",
+            st.velocity_mps.x
+        );
+        assert!((st.velocity_mps.y + 0.05).abs() < 1e-5);
+        assert!(
+            (st.velocity_mps.z - 0.1).abs() < 1e-5,
+            "z uses m + m_a,z = 8 kg"
+        );
+        assert!(
+            (st.yaw_rate_radps - 0.01 / 0.06).abs() < 1e-4,
+            "{}",
+            st.yaw_rate_radps
+        );
+    }
+
+    #[test]
+    fn pair_indices_follow_the_documented_order() {
+        let s = scenario(
+            r#"
+            name = "t"
+            duration_s = 1.0
+            [[robots]]
+            start_m = [0.5, 0.5, -0.5]
+            [[robots]]
+            start_m = [1.5, 0.5, -0.5]
+            [[robots]]
+            start_m = [2.5, 0.5, -0.5]
+            [[obstacles]]
+            radius_m = 0.1
+            path = { start_m = [1.0, 1.5, -0.5], end_m = [2.0, 1.5, -0.5], speed_mps = 0.1 }
+            [[obstacles]]
+            radius_m = 0.1
+            shape = "cylinder"
+            path = { start_m = [1.0, 1.8, -0.5], end_m = [2.0, 1.8, -0.5], speed_mps = 0.1 }
+            "#,
+        );
+        let w = World::new(&s).unwrap();
+        let samples = w.pair_samples();
+        assert_eq!(samples.len(), 3 + 6 + 15);
+        for a in 0..3 {
+            for b in 0..3 {
+                if a != b {
+                    let p = samples[w.robot_pair_index(a, b).unwrap()];
+                    assert_eq!(
+                        (p.kind, p.a, p.b),
+                        (PairKind::RobotRobot, a.min(b), a.max(b))
+                    );
+                }
+            }
+            for b in 0..2 {
+                let p = samples[w.robot_obstacle_index(a, b).unwrap()];
+                assert_eq!((p.kind, p.a, p.b), (PairKind::RobotObstacle, a, b));
+            }
+            for b in 0..5 {
+                let p = samples[w.robot_wall_index(a, b).unwrap()];
+                assert_eq!((p.kind, p.a, p.b), (PairKind::RobotWall, a, b));
+            }
+        }
+        // Robot 0 (centre y = 0.5, r = 0.15) to the south wall.
+        let p = samples[w.robot_wall_index(0, 3).unwrap()];
+        assert!((p.centre_distance_m - 0.5).abs() < 1e-6);
+        assert!((p.surface_distance_m - 0.35).abs() < 1e-5);
+        // Robot 0 to the vertical cylinder (r 0.1) at (1.0, 1.8): horizontal gap.
+        let p = samples[w.robot_obstacle_index(0, 1).unwrap()];
+        let d = (0.5f64 * 0.5 + 1.3 * 1.3).sqrt();
+        assert!((p.surface_distance_m - (d - 0.25)).abs() < 1e-4, "{p:?}");
+    }
+
+    #[test]
+    fn unequal_xy_added_mass_is_rejected() {
+        let s = scenario(
+            r#"
+            name = "t"
+            duration_s = 1.0
+            [[robots]]
+            start_m = [0.5, 0.5, -0.5]
+            plant = { added_mass_kg = [3.5, 2.0, 3.5] }
+            "#,
+        );
+        assert!(matches!(
+            World::new(&s),
+            Err(WorldError::Plant { robot: 0, .. })
+        ));
+    }
+}
