@@ -274,7 +274,8 @@ pub struct ActuationConfig {
     pub jet_bound_n: f64,
     /// `x_jets`: distance of each jet from the centre, m (0.15).
     pub jet_arm_m: f64,
-    /// `x_jets`: angle of each jet's thrust away from the inward radial, deg (45).
+    /// `x_jets`: angle of each jet's thrust away from the inward radial, deg (15; alternating
+    /// sense, see `actuation`: 0° gives no yaw authority and 45° no sway authority).
     pub jet_cant_deg: f64,
 }
 
@@ -289,7 +290,7 @@ impl Default for ActuationConfig {
             base_thrust_n: 1.7,
             jet_bound_n: 0.4,
             jet_arm_m: 0.15,
-            jet_cant_deg: 45.0,
+            jet_cant_deg: 15.0,
         }
     }
 }

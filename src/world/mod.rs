@@ -23,20 +23,27 @@
 //!   reported velocity is the path's analytic one. Colliders: ball or vertical cylinder.
 //! - Contacts: rapier resolves them (friction [`FRICTION`], no restitution). After every step each
 //!   robot–robot, robot–obstacle and robot–wall pair is measured with parry on the colliders'
-//!   actual shapes and poses ([`PairSample`]).
+//!   actual shapes and poses ([`PairSample`]); a pair also counts as touching when rapier's
+//!   solver applied a contact impulse to it in that step.
 //!
 //! # Choice of the physics step
 //! Stopping distance of a coasting default robot (m + m_a = 10 kg, b = 2 N s/m, c = 18 N s²/m²)
 //! against the closed form (m/c) ln(1 + c v0/b), integrated in this world until v < 1e-4 m/s plus
-//! the linear tail m v / b (`tests/it/physics.rs`, `dt_error_table`, ignored):
+//! the linear tail m v / b, and the terminal speed under 1 N against the root of b v + c v² = F
+//! (`tests/it/physics.rs`: `dt_error_table`, ignored; measured on the dev profile):
 //!
-//! | dt (s) | v0 = 0.5 m/s (0.94710 m) | v0 = 1.0 m/s (1.27921 m) |
-//! |---|---|---|
-//! | 0.01  | see below | see below |
-//! | 0.005 | see below | see below |
-//! | 0.002 | see below | see below |
+//! | dt (s) | v0 = 0.5 m/s (exact 0.94710 m) | v0 = 1.0 m/s (exact 1.27921 m) | terminal, F = 1 N |
+//! |---|---|---|---|
+//! | 0.01  | 0.94741 m (+0.034 %) | 1.27926 m (+0.003 %) | −0.0018 % |
+//! | 0.005 | 0.94724 m (+0.017 %) | 1.27921 m (+0.000 %) | −0.0037 % |
+//! | 0.002 | 0.94713 m (+0.005 %) | 1.27931 m (+0.007 %) | −0.0092 % |
 //!
-//! (table filled from the measurement; see the crate's report)
+//! The implicit damping makes every dt accurate to < 0.05 % (explicit forces: ~1.5 % at 0.01 s),
+//! so dt is not set by the damping. We keep the schema default 0.005 s: half the contact and
+//! pair-sampling interval of 0.01 s at 6.7 µs per step for 3 robots + 1 obstacle in a pool
+//! (about 1.3 ms per simulated second). rapier is f32: a velocity stops changing once the per
+//! substep increment is below half an ulp, which is the terminal-speed column's small negative
+//! bias growing as dt shrinks (rapier takes 4 substeps per step); smaller dt buys nothing.
 
 mod obstacles;
 
@@ -162,8 +169,13 @@ pub struct PairSample {
     pub centre_distance_m: f64,
     /// Distance between the collider surfaces, m (parry); negative: penetration depth.
     pub surface_distance_m: f64,
-    /// Intersecting, or surfaces within [`TOUCH_TOLERANCE_M`].
+    /// In physical contact: parry finds the shapes intersecting or within
+    /// [`TOUCH_TOLERANCE_M`], or rapier's contact solver pushed the pair apart this step
+    /// (`contact_impulse_ns > 0`: rapier resolves contacts with speculative margins, so bodies
+    /// pressed together can rest a few µm to ~1 mm apart).
     pub touching: bool,
+    /// Magnitude of the contact impulse rapier applied between the pair this step, N s.
+    pub contact_impulse_ns: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -624,6 +636,7 @@ impl World {
         self.samples.clear();
         let n = self.robots.len();
         let cols = &self.phys.colliders;
+        let narrow = &self.phys.narrow_phase;
         let mut fallbacks = 0;
         let mut push = |a: usize,
                         b: usize,
@@ -641,13 +654,17 @@ impl World {
                     fallbacks += 1;
                     (approx, approx <= TOUCH_TOLERANCE_M)
                 });
+            let impulse = narrow
+                .contact_pair(c1, c2)
+                .map_or(0.0, |p| f64::from(p.total_impulse_magnitude()));
             samples.push(PairSample {
                 a,
                 b,
                 kind,
                 centre_distance_m: centre,
                 surface_distance_m: surface,
-                touching,
+                touching: touching || impulse > 0.0,
+                contact_impulse_ns: impulse,
             });
         };
         let centre = |c: ColliderHandle| {
