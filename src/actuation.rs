@@ -178,8 +178,8 @@ impl Actuator {
             ActuationKind::XJets => {
                 let body = rotate_z(&cmd_force, -yaw_rad);
                 let (target, saturated) = self.allocate(&Vector3::new(body.x, body.y, cmd_torque));
-                for k in 0..4 {
-                    self.jets_n[k] += alpha * (target[k] - self.jets_n[k]);
+                for (jet, t) in self.jets_n.iter_mut().zip(target) {
+                    *jet += alpha * (t - *jet);
                 }
                 let wrench = self.alloc * self.jets_n;
                 let force_world = rotate_z(&Vector3::new(wrench.x, wrench.y, 0.0), yaw_rad);

@@ -38,8 +38,9 @@
 //! | 0.005 | 0.94724 m (+0.017 %) | 1.27921 m (+0.000 %) | −0.0037 % |
 //! | 0.002 | 0.94713 m (+0.005 %) | 1.27931 m (+0.007 %) | −0.0092 % |
 //!
-//! The implicit damping makes every dt accurate to < 0.05 % (explicit forces: ~1.5 % at 0.01 s),
-//! so dt is not set by the damping. We keep the schema default 0.005 s: half the contact and
+//! For comparison, explicit damping forces (symplectic Euler, same stop rule, in f64) give
+//! −0.69 % / −1.07 % at 0.01 s, −0.35 % / −0.54 % at 0.005 s and −0.14 % / −0.21 % at 0.002 s.
+//! The implicit damping makes every dt accurate to < 0.05 %, so dt is not set by the damping. We keep the schema default 0.005 s: half the contact and
 //! pair-sampling interval of 0.01 s at 6.7 µs per step for 3 robots + 1 obstacle in a pool
 //! (about 1.3 ms per simulated second). rapier is f32: a velocity stops changing once the per
 //! substep increment is below half an ulp, which is the terminal-speed column's small negative
