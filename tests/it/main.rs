@@ -2,4 +2,5 @@
 
 mod cli;
 mod currents;
+mod physics;
 mod scenario;
