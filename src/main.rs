@@ -114,7 +114,21 @@ fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
     let mut bad = false;
     for f in files {
         match load_scenario(f, set) {
-            Ok(s) => println!("{}: ok ({})", f.display(), s.name),
+            Ok(s) => {
+                // Each variant must make a valid scenario too.
+                let mut ok = true;
+                for v in &s.variants {
+                    if let Err(e) = s.variant(v) {
+                        eprintln!("error: {}: variant `{}`: {e}", f.display(), v.name);
+                        ok = false;
+                    }
+                }
+                if ok {
+                    println!("{}: ok ({})", f.display(), s.name);
+                } else {
+                    bad = true;
+                }
+            }
             Err(e) => {
                 eprintln!("error: {e}");
                 bad = true;

@@ -585,9 +585,7 @@ impl Scenario {
             })
             .collect::<Result<_, _>>()?;
         let mut s = load_scenario_str(&text, &format!("variant {}", v.name), &overrides)?;
-        if !s.name.ends_with(&format!("/{}", v.name)) {
-            s.name = format!("{}/{}", self.name, v.name);
-        }
+        s.name = format!("{}-{}", self.name, v.name);
         Ok(s)
     }
 }

@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use nalgebra::Vector3;
 
 use super::{
-    ActuationKind, ObstacleConfig, ObstacleShape, PathKind, PoolKind, ReferenceKind, RobotConfig,
-    Scenario,
+    ActuationKind, CenterKind, FormationShape, ObstacleConfig, ObstacleShape, PathKind, PoolKind,
+    ReferenceKind, RobotConfig, Scenario,
 };
 
 /// Relative tolerance on `control_period_s / physics_dt_s` being a whole number.
@@ -85,6 +85,8 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
             "must be at least 1 (a row every this many control steps)",
         ));
     }
+    check_formation(scenario, &mut issues);
+    check_variants(scenario, &mut issues);
     scenario.currents.validate(&mut issues);
     scenario.controller.validate(&mut issues);
 
@@ -437,6 +439,103 @@ fn check_ids(s: &Scenario, issues: &mut Vec<FieldIssue>) {
 }
 
 /// Distance from `point` to the obstacle's collider placed at its path start (where it is at t = 0).
+fn check_formation(s: &Scenario, issues: &mut Vec<FieldIssue>) {
+    let Some(f) = &s.formation else {
+        return;
+    };
+    let c = &f.center;
+    check_positive(issues, "formation.center.speed_mps", c.speed_mps);
+    match c.kind {
+        CenterKind::Sine => {
+            if let Some(d) = c.duration_s {
+                check_positive(issues, "formation.center.duration_s", d);
+            }
+        }
+        CenterKind::Line => {
+            if c.end_m.is_none() {
+                issues.push(FieldIssue::new(
+                    "formation.center.end_m",
+                    "a `line` centre needs `end_m` ([x, y, z], m)",
+                ));
+            }
+        }
+        CenterKind::Waypoints => {
+            if c.points_m.is_empty() {
+                issues.push(FieldIssue::new(
+                    "formation.center.points_m",
+                    "a `waypoints` centre needs at least one point",
+                ));
+            }
+        }
+    }
+    if let Some(side) = f.side_m {
+        check_positive(issues, "formation.side_m", side);
+    }
+    let members: Vec<usize> = match &f.members {
+        Some(m) => {
+            for (k, &i) in m.iter().enumerate() {
+                if i >= s.robots.len() {
+                    issues.push(FieldIssue::new(
+                        format!("formation.members[{k}]"),
+                        format!(
+                            "robot index {i} does not exist (there are {} robots, 0-based)",
+                            s.robots.len()
+                        ),
+                    ));
+                }
+                if m[..k].contains(&i) {
+                    issues.push(FieldIssue::new(
+                        format!("formation.members[{k}]"),
+                        format!("robot index {i} is listed twice"),
+                    ));
+                }
+            }
+            m.clone()
+        }
+        None => (0..s.robots.len()).collect(),
+    };
+    match f.shape {
+        FormationShape::Offsets if f.offsets_m.len() != members.len() => {
+            issues.push(FieldIssue::new(
+                "formation.offsets_m",
+                format!(
+                    "expected one offset per member ({}), found {}",
+                    members.len(),
+                    f.offsets_m.len()
+                ),
+            ));
+        }
+        FormationShape::Triangle if members.len() > 3 => {
+            issues.push(FieldIssue::new(
+                "formation.shape",
+                format!(
+                    "a triangle holds at most 3 members, found {} (use `offsets`)",
+                    members.len()
+                ),
+            ));
+        }
+        _ => {}
+    }
+}
+
+fn check_variants(s: &Scenario, issues: &mut Vec<FieldIssue>) {
+    for (k, v) in s.variants.iter().enumerate() {
+        let path = format!("variants[{k}].name");
+        if v.name.is_empty() || v.name == "." || v.name == ".." || v.name.contains(['/', '\\']) {
+            issues.push(FieldIssue::new(
+                &path,
+                format!("`{}` cannot name an output folder", v.name),
+            ));
+        }
+        if s.variants[..k].iter().any(|w| w.name == v.name) {
+            issues.push(FieldIssue::new(
+                &path,
+                format!("variant `{}` is defined twice", v.name),
+            ));
+        }
+    }
+}
+
 fn distance_to_obstacle(o: &ObstacleConfig, point: &Vector3<f64>) -> f64 {
     let centre = Vector3::from(o.path.start_m);
     let d = point - centre;

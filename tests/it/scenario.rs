@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
-    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, IssueOrigin,
-    ObstacleConfig, OutputsConfig, Override, PathConfig, PathEnd, PlantConfig, PoolConfig,
-    PoolKind, ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue,
-    SensingConfig,
+    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, CenterConfig,
+    FormationConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override, PathConfig, PathEnd,
+    PlantConfig, PoolConfig, PoolKind, ReferenceConfig, ReferenceKind, RobotConfig, Scenario,
+    ScenarioError, ScenarioIssue, SensingConfig, VariantConfig,
 };
 
 const MINIMAL: &str =
@@ -478,6 +478,15 @@ fn readme_documents_every_field_with_its_default() {
             "`[obstacles.path]`",
             "start_m = [0.0, 0.0, 0.0]\nspeed_mps = 0.1\n",
         ),
+        section::<FormationConfig>(
+            "`[formation]`",
+            "center = { start_m = [0.0, 0.0, 0.0], speed_mps = 0.1 }\n",
+        ),
+        section::<CenterConfig>(
+            "`[formation.center]`",
+            "start_m = [0.0, 0.0, 0.0]\nspeed_mps = 0.1\n",
+        ),
+        section::<VariantConfig>("`[[variants]]`", "name = \"a\"\n"),
         section::<SensingConfig>("`[sensing]`", ""),
         section::<OutputsConfig>("`[outputs]`", ""),
     ];
