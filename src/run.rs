@@ -106,6 +106,13 @@ pub fn run_scenario(
     )?;
     let summary_path = out_dir.join("summary.json");
     let mut sim = Simulation::new(scenario)?;
+    tracing::info!(
+        scenario = %scenario.name,
+        seed = scenario.seed,
+        control_steps = scenario.control_steps(),
+        out = %out_dir.display(),
+        "run started"
+    );
     output::write_json(
         &summary_path,
         &summarize(&sim, RunStatus::Running, None, 0.0),
@@ -141,6 +148,7 @@ pub fn run_scenario(
         if let Some(w) = writer.as_mut() {
             if k % every == 0 {
                 if let Err(e) = write_rows(w, &record, &robot_ids, &obstacle_ids) {
+                    tracing::error!(error = %e, "cannot write the trajectory; stopping the run");
                     stop = Some((RunStatus::Failed, e.to_string()));
                     break;
                 }
@@ -157,6 +165,14 @@ pub fn run_scenario(
         None => (RunStatus::Complete, None),
     };
     let summary = summarize(&sim, status, reason, wall_s);
+    tracing::info!(
+        scenario = %scenario.name,
+        status = ?summary.status,
+        sim_time_s = summary.sim_time_s,
+        wall_time_s = wall_s,
+        contacts = summary.contacts,
+        "run ended"
+    );
     // Whatever happened, leave the trajectory so far and the summary readable.
     let finish = writer.map(TrajectoryWriter::finish).transpose();
     output::write_json(&summary_path, &summary)?;
