@@ -4,9 +4,15 @@
 //! the planning stage's reference horizon. Solver outcomes are status values
 //! ([`ControlStatus`]), never panics; a [`Command`] that leaves here is always finite.
 
+pub mod model;
+pub mod mpc;
 mod pd;
+pub mod qp;
+pub mod vo;
 
+pub use mpc::{MpcController, MpcStats, MpcStepInfo, MpcVariant};
 pub use pd::PdController;
+pub use qp::{QpDump, QpForm};
 
 use nalgebra::Vector3;
 
@@ -112,13 +118,27 @@ pub trait Controller: Send {
     fn horizon(&self) -> usize;
     /// One control step.
     fn step(&mut self, input: &ControlInput<'_>) -> ControlOutput;
+    /// The QP of the latest step and its outcome, for controllers that solve one.
+    fn last_qp(&self) -> Option<QpDump> {
+        None
+    }
 }
 
-/// Build the controller `config` describes for a robot with `plant`.
-pub fn build_controller(config: &ControllerConfig, plant: &PlantConfig) -> Box<dyn Controller> {
-    match config.kind {
-        ControllerKind::Pd => Box::new(PdController::new(config, plant)),
-    }
+/// Build the controller `config` describes for a robot with `plant`; `seed` (derived per robot
+/// from the scenario seed by the caller) drives RS-AMPC's random escape draws.
+pub fn build_controller(
+    config: &ControllerConfig,
+    plant: &PlantConfig,
+    seed: u64,
+) -> Box<dyn Controller> {
+    let variant = match config.kind {
+        ControllerKind::Pd => return Box::new(PdController::new(config, plant)),
+        ControllerKind::Mpc => MpcVariant::Mpc,
+        ControllerKind::Ampc => MpcVariant::Ampc,
+        ControllerKind::MoacAmpc => MpcVariant::MoacAmpc,
+        ControllerKind::RsAmpc => MpcVariant::RsAmpc,
+    };
+    Box::new(MpcController::new(config, variant, seed))
 }
 
 /// Replace a non-finite command by zero force: the last line of defence before actuation.

@@ -2,6 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::FieldIssue;
+use crate::control::QpForm;
+
 /// Which controller every robot runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -9,24 +12,102 @@ pub enum ControllerKind {
     /// PD tracker of the reference with damping feed-forward (a baseline).
     #[default]
     Pd,
+    /// MPC with fixed tracking weights (eq 9–18), no obstacle constraints.
+    Mpc,
+    /// MPC with adaptive weights (AMPC, eq 19–22), no obstacle constraints.
+    Ampc,
+    /// AMPC plus the moving-obstacle-avoidance constraint (MOAC, eq 23–33).
+    MoacAmpc,
+    /// AMPC plus VO constraints whose escape velocity is drawn at random (the paper's RS-AMPC).
+    RsAmpc,
+}
+
+impl ControllerKind {
+    /// True for the four QP-based controllers.
+    pub fn is_mpc(self) -> bool {
+        !matches!(self, ControllerKind::Pd)
+    }
 }
 
 /// Controller parameters.
+///
+/// The MPC family (`mpc`, `ampc`, `moac-ampc`, `rs-ampc`) uses its own *model* of the robot
+/// (`model_*`: by default the paper's mass without added mass, SPEC §2/§6), not the plant's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
-    /// `pd` (default).
+    /// `pd` (default), `mpc`, `ampc`, `moac-ampc` or `rs-ampc`.
     pub kind: ControllerKind,
-    /// PD: proportional gain per world axis, N/m (4, 4, 6).
+    /// PD: proportional gain per world axis, N/m (4, 4, 6). Also the MPC's depth hold when `planar`.
     pub kp_npm: [f64; 3],
-    /// PD: derivative gain per world axis, N s/m (6, 6, 8).
+    /// PD: derivative gain per world axis, N s/m (6, 6, 8). Also the MPC's depth hold when `planar`.
     pub kd_nspm: [f64; 3],
-    /// PD: yaw proportional gain, N m/rad (0.2).
+    /// PD: yaw proportional gain, N m/rad (0.2). The MPC family holds yaw with the same PD.
     pub yaw_kp_nmprad: f64,
     /// PD: yaw derivative gain, N m s/rad (0.1).
     pub yaw_kd_nmsprad: f64,
     /// PD: add the model's damping at the reference velocity as feed-forward (true).
     pub feedforward: bool,
+
+    /// MPC: prediction horizon Np, steps (20).
+    pub np: usize,
+    /// MPC: control horizon Nc ≤ Np, steps (10); inputs are held after Nc.
+    pub nc: usize,
+    /// MPC: base position-tracking weight Q per world axis, 1/m² (10, 10, 10) (eq 14).
+    pub q_base_pm2: [f64; 3],
+    /// MPC: velocity-tracking weight per world axis, s²/m² (0, 0, 0: the paper tracks position only).
+    pub q_velocity_s2pm2: [f64; 3],
+    /// MPC: weight R of the force increments Δτ per world axis, 1/N² (2, 2, 2) (eq 14).
+    pub r_dtau_pn2: [f64; 3],
+    /// MPC: quadratic penalty Λ of the slack ε, s²/m² (1e4) (eq 13–14).
+    pub slack_quadratic_s2pm2: f64,
+    /// MPC: linear penalty of the slack ε, s/m (1e3): makes the soft constraint exact when feasible.
+    pub slack_linear_spm: f64,
+    /// MPC: slack above which a step counts as slack-active, m/s (1e-5).
+    pub slack_tolerance_mps: f64,
+    /// MPC: lower bound of Δτ per world axis, N (−0.3 each) (eq 16–18).
+    pub dtau_min_n: [f64; 3],
+    /// MPC: upper bound of Δτ per world axis, N (0.3 each).
+    pub dtau_max_n: [f64; 3],
+    /// MPC: lower bound of τ per world axis, N (−1.5 each).
+    pub tau_min_n: [f64; 3],
+    /// MPC: upper bound of τ per world axis, N (1.5 each).
+    pub tau_max_n: [f64; 3],
+    /// AMPC: gain K_ada from the mean predicted error to Q_ada, 1/m (10) (eq 21).
+    pub k_ada_pm: f64,
+    /// AMPC: offset of the logistic weight 1/(1 + e^(−Q_ada + offset)), dimensionless (2.5) (eq 22).
+    pub ampc_offset: f64,
+    /// MPC: plan in the horizontal plane (x, y) and hold depth with the PD (true); false: 3-D.
+    pub planar: bool,
+    /// MOAC: centre distance under which a neighbour's VO cone is active, m (1.2).
+    pub vo_threshold_m: f64,
+    /// MOAC: margin added to r_rob + r_obs in the cone's radius, m (0.05).
+    pub vo_margin_m: f64,
+    /// MOAC: relative speed away from a neighbour demanded when already within r, m/s (0.05).
+    pub vo_inside_escape_mps: f64,
+    /// MOAC: fraction of the velocity change the Δτ/τ bounds allow by each predicted step that
+    /// the VO rows may demand, dimensionless in (0, 1] (0.8); keeps the rows reachable so that the
+    /// one slack ε is not spent on the first steps (see `control::mpc`).
+    pub vo_escape_authority: f64,
+    /// RS-AMPC: radius of the ball around the current velocity the escape velocity is drawn from, m/s (0.2).
+    pub rs_sample_radius_mps: f64,
+    /// RS-AMPC: draws before falling back to the nearest-boundary escape, count (64).
+    pub rs_max_draws: u32,
+    /// RS-AMPC: constant mixed into the controller's seed for its random stream (0x5253_4d50_4300).
+    pub rs_seed_stream: u64,
+    /// MPC model: mass per world axis, kg (6.5 each: the paper's M, no added mass).
+    pub model_mass_kg: [f64; 3],
+    /// MPC model: linear damping D_l per world axis, N s/m (2, 2, 3).
+    pub model_linear_damping_nspm: [f64; 3],
+    /// MPC model: quadratic damping D_nl per world axis, N s²/m² (18, 18, 30).
+    pub model_quadratic_damping_ns2pm2: [f64; 3],
+    /// MPC: `sparse` (default, faster in the bench) or `condensed` QP form.
+    pub qp_form: QpForm,
+    /// MPC: clarabel's iteration limit, count (200); 1 forces a fallback (for tests).
+    pub solver_max_iter: u32,
+    /// MPC: keep clarabel's solver between steps and update its data when the sparsity is
+    /// unchanged (true); false rebuilds it every step.
+    pub solver_reuse: bool,
 }
 
 impl Default for ControllerConfig {
@@ -38,6 +119,216 @@ impl Default for ControllerConfig {
             yaw_kp_nmprad: 0.2,
             yaw_kd_nmsprad: 0.1,
             feedforward: true,
+            np: 20,
+            nc: 10,
+            q_base_pm2: [10.0, 10.0, 10.0],
+            q_velocity_s2pm2: [0.0, 0.0, 0.0],
+            r_dtau_pn2: [2.0, 2.0, 2.0],
+            slack_quadratic_s2pm2: 1e4,
+            slack_linear_spm: 1e3,
+            slack_tolerance_mps: 1e-5,
+            dtau_min_n: [-0.3; 3],
+            dtau_max_n: [0.3; 3],
+            tau_min_n: [-1.5; 3],
+            tau_max_n: [1.5; 3],
+            k_ada_pm: 10.0,
+            ampc_offset: 2.5,
+            planar: true,
+            vo_threshold_m: 1.2,
+            vo_margin_m: 0.05,
+            vo_inside_escape_mps: 0.05,
+            vo_escape_authority: 0.8,
+            rs_sample_radius_mps: 0.2,
+            rs_max_draws: 64,
+            rs_seed_stream: 0x5253_4d50_4300,
+            model_mass_kg: [6.5; 3],
+            model_linear_damping_nspm: [2.0, 2.0, 3.0],
+            model_quadratic_damping_ns2pm2: [18.0, 18.0, 30.0],
+            qp_form: QpForm::Sparse,
+            solver_max_iter: 200,
+            solver_reuse: true,
         }
+    }
+}
+
+impl ControllerConfig {
+    /// Push every semantic problem of this block onto `out`, with paths like `controller.np`.
+    pub fn validate(&self, out: &mut Vec<FieldIssue>) {
+        let mut push = |field: &str, message: String| {
+            out.push(FieldIssue {
+                path: format!("controller.{field}"),
+                message,
+            });
+        };
+        fn finite3(v: &[f64; 3]) -> bool {
+            v.iter().all(|x| x.is_finite())
+        }
+        for (name, v) in [
+            ("kp_npm", &self.kp_npm),
+            ("kd_nspm", &self.kd_nspm),
+            ("q_base_pm2", &self.q_base_pm2),
+            ("q_velocity_s2pm2", &self.q_velocity_s2pm2),
+            ("model_linear_damping_nspm", &self.model_linear_damping_nspm),
+            (
+                "model_quadratic_damping_ns2pm2",
+                &self.model_quadratic_damping_ns2pm2,
+            ),
+        ] {
+            if !finite3(v) || v.iter().any(|x| *x < 0.0) {
+                push(name, format!("expected three finite values ≥ 0, got {v:?}"));
+            }
+        }
+        for (name, v) in [
+            ("r_dtau_pn2", &self.r_dtau_pn2),
+            ("model_mass_kg", &self.model_mass_kg),
+        ] {
+            if !finite3(v) || v.iter().any(|x| *x <= 0.0) {
+                push(name, format!("expected three finite values > 0, got {v:?}"));
+            }
+        }
+        for (name, v) in [
+            ("yaw_kp_nmprad", self.yaw_kp_nmprad),
+            ("yaw_kd_nmsprad", self.yaw_kd_nmsprad),
+            ("k_ada_pm", self.k_ada_pm),
+            ("vo_margin_m", self.vo_margin_m),
+            ("vo_inside_escape_mps", self.vo_inside_escape_mps),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                push(name, format!("expected a finite value ≥ 0, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("slack_quadratic_s2pm2", self.slack_quadratic_s2pm2),
+            ("slack_linear_spm", self.slack_linear_spm),
+            ("slack_tolerance_mps", self.slack_tolerance_mps),
+            ("vo_threshold_m", self.vo_threshold_m),
+            ("rs_sample_radius_mps", self.rs_sample_radius_mps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                push(name, format!("expected a finite value > 0, got {v}"));
+            }
+        }
+        if !self.ampc_offset.is_finite() {
+            push(
+                "ampc_offset",
+                format!("expected a finite value, got {}", self.ampc_offset),
+            );
+        }
+        if self.np == 0 || self.np > 500 {
+            push("np", format!("expected 1 ≤ np ≤ 500, got {}", self.np));
+        }
+        if self.nc == 0 || self.nc > self.np {
+            push(
+                "nc",
+                format!("expected 1 ≤ nc ≤ np = {}, got {}", self.np, self.nc),
+            );
+        }
+        if !(self.vo_escape_authority > 0.0 && self.vo_escape_authority <= 1.0) {
+            push(
+                "vo_escape_authority",
+                format!(
+                    "expected a value in (0, 1], got {}",
+                    self.vo_escape_authority
+                ),
+            );
+        }
+        if self.rs_max_draws == 0 {
+            push("rs_max_draws", "expected at least 1".to_string());
+        }
+        if self.solver_max_iter == 0 {
+            push("solver_max_iter", "expected at least 1".to_string());
+        }
+        for (lo_name, lo, hi_name, hi, zero_inside) in [
+            (
+                "dtau_min_n",
+                &self.dtau_min_n,
+                "dtau_max_n",
+                &self.dtau_max_n,
+                true,
+            ),
+            (
+                "tau_min_n",
+                &self.tau_min_n,
+                "tau_max_n",
+                &self.tau_max_n,
+                false,
+            ),
+        ] {
+            if !finite3(lo) {
+                push(lo_name, format!("expected three finite values, got {lo:?}"));
+            }
+            if !finite3(hi) {
+                push(hi_name, format!("expected three finite values, got {hi:?}"));
+            }
+            for axis in 0..3 {
+                if lo[axis] >= hi[axis] {
+                    push(
+                        &format!("{hi_name}[{axis}]"),
+                        format!(
+                            "expected above {lo_name}[{axis}] = {}, got {}",
+                            lo[axis], hi[axis]
+                        ),
+                    );
+                }
+                // Δτ = 0 must be allowed, or holding a force would be infeasible.
+                if zero_inside && (lo[axis] > 0.0 || hi[axis] < 0.0) {
+                    push(
+                        &format!("{lo_name}[{axis}]"),
+                        format!(
+                            "expected {lo_name}[{axis}] ≤ 0 ≤ {hi_name}[{axis}], got {} … {}",
+                            lo[axis], hi[axis]
+                        ),
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_clean() {
+        let mut out = Vec::new();
+        ControllerConfig::default().validate(&mut out);
+        assert!(out.is_empty(), "{out:?}");
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let cfg = ControllerConfig {
+            np: 5,
+            nc: 6,
+            tau_min_n: [2.0, -1.0, -1.0],
+            model_mass_kg: [6.5, 0.0, 6.5],
+            vo_escape_authority: 1.5,
+            ..ControllerConfig::default()
+        };
+        let mut out = Vec::new();
+        cfg.validate(&mut out);
+        let paths: Vec<&str> = out.iter().map(|i| i.path.as_str()).collect();
+        for p in [
+            "controller.nc",
+            "controller.tau_max_n[0]",
+            "controller.model_mass_kg",
+            "controller.vo_escape_authority",
+        ] {
+            assert!(paths.contains(&p), "{p} missing from {paths:?}");
+        }
+        assert_eq!(out.len(), 4, "{out:?}");
+    }
+
+    #[test]
+    fn kinds_parse_kebab_case() {
+        let cfg: ControllerConfig =
+            toml::from_str("kind = \"moac-ampc\"\nqp_form = \"condensed\"\nnp = 15").unwrap();
+        assert_eq!(cfg.kind, ControllerKind::MoacAmpc);
+        assert_eq!(cfg.qp_form, QpForm::Condensed);
+        assert_eq!(cfg.np, 15);
+        assert_eq!(cfg.nc, 10);
+        let cfg: ControllerConfig = toml::from_str("kind = \"rs-ampc\"").unwrap();
+        assert_eq!(cfg.kind, ControllerKind::RsAmpc);
     }
 }

@@ -1,0 +1,562 @@
+//! The MPC family (§3): MPC, AMPC (eq 19–22), MOAC-AMPC (eq 23–33) and RS-AMPC.
+//!
+//! Every step: linearise the controller's model about the current velocity and condense it
+//! over the horizon ([`Prediction`], eq 9–12, 15); choose the tracking weights (fixed, or
+//! adaptive from the free response's mean error, eq 20–22); build the VO half-planes of the
+//! active neighbours ([`super::vo`], eq 23–32); assemble and solve the QP ([`super::qp`],
+//! eq 13–18, 33); send τ_k = τ_{k−1} + Δτ_k. In `planar` mode the QP plans x and y, and depth
+//! is held by the PD of [`crate::scenario::ControllerConfig`] (`kp_npm[2]`, `kd_nspm[2]`); yaw
+//! is always held by that PD.
+//!
+//! A clarabel status other than Solved/AlmostSolved, a non-finite solution or unusable input
+//! gives a fallback: the next force of the last solved plan (the plan shifted by one), or,
+//! once it is spent, a rate-limited brake towards −m v / 1 s; the step reports
+//! [`ControlStatus::Fallback`] and is counted in [`MpcStats`].
+
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::model::{ModelParams, Prediction};
+use super::pd::wrap_angle;
+use super::qp::{
+    QpBounds, QpDump, QpProblem, QpSolution, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow,
+};
+use super::vo::{self, ActiveVo, HalfPlane};
+use super::{Command, ControlInput, ControlOutput, ControlStatus, Controller};
+use crate::scenario::ControllerConfig;
+
+/// Which member of the family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MpcVariant {
+    /// Fixed weights, no obstacle constraints.
+    Mpc,
+    /// Adaptive weights (eq 19–22), no obstacle constraints.
+    Ampc,
+    /// Adaptive weights and nearest-boundary VO constraints (eq 23–33).
+    MoacAmpc,
+    /// Adaptive weights and VO constraints towards a randomly drawn escape velocity.
+    RsAmpc,
+}
+
+impl MpcVariant {
+    /// True for the adaptive-weight variants.
+    pub fn is_adaptive(self) -> bool {
+        !matches!(self, MpcVariant::Mpc)
+    }
+    /// True for the variants with obstacle constraints.
+    pub fn avoids(self) -> bool {
+        matches!(self, MpcVariant::MoacAmpc | MpcVariant::RsAmpc)
+    }
+}
+
+/// Counters over a controller's life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MpcStats {
+    /// Control steps.
+    pub steps: u64,
+    /// QPs handed to clarabel.
+    pub solves: u64,
+    /// Steps that ended in a fallback command.
+    pub fallbacks: u64,
+    /// Steps whose slack ε was above the tolerance.
+    pub slack_active_steps: u64,
+    /// clarabel solvers built from scratch.
+    pub solver_setups: u64,
+    /// Steps that only updated the kept solver's data.
+    pub solver_updates: u64,
+}
+
+/// What the last step computed (for tests, plots and debugging).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpcStepInfo {
+    /// Position weight used per world axis, 1/m² (unplanned axes zero).
+    pub weights_pm2: Vector3<f64>,
+    /// Mean predicted free-response tracking error per world axis (eq 20), m.
+    pub mean_error_m: Vector3<f64>,
+    /// τ_{k−1} as the QP saw it (clamped into the τ bounds), N.
+    pub last_force_n: Vector3<f64>,
+    /// Neighbours whose VO was active.
+    pub active_neighbours: Vec<usize>,
+    /// The soft VO rows posed.
+    pub vo_rows: Vec<VoRow>,
+    /// RS-AMPC's escape velocity, when one was used, m/s.
+    pub escape_velocity_mps: Option<Vector3<f64>>,
+    /// True when the QP's answer was used.
+    pub solved: bool,
+    /// Δτ plan (empty on fallback), N.
+    pub dtau_n: Vec<Vector3<f64>>,
+    /// τ plan (empty on fallback), N.
+    pub tau_n: Vec<Vector3<f64>>,
+    /// Predicted positions k+1..=k+Np of the plan through the linear model (empty on fallback), m.
+    pub predicted_position_m: Vec<Vector3<f64>>,
+    /// Predicted velocities of the plan (empty on fallback), m/s.
+    pub predicted_velocity_mps: Vec<Vector3<f64>>,
+    /// The slack ε, m/s.
+    pub slack_mps: f64,
+}
+
+/// An MPC-family controller of one robot.
+#[derive(Debug)]
+pub struct MpcController {
+    variant: MpcVariant,
+    cfg: ControllerConfig,
+    params: ModelParams,
+    bounds: QpBounds,
+    solver: QpSolver,
+    qp: QpProblem,
+    last_outcome: Option<Result<QpSolution, String>>,
+    plan_tau_n: Vec<Vector3<f64>>,
+    plan_cursor: usize,
+    rng: ChaCha8Rng,
+    rs_escape_mps: Option<Vector3<f64>>,
+    stats: MpcStats,
+    info: Option<MpcStepInfo>,
+}
+
+/// SplitMix64 finaliser: spreads a seed and a stream constant over all 64 bits.
+fn mix_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl MpcController {
+    /// A controller of `variant` with the parameters of `config`; `seed` drives RS-AMPC's
+    /// draws (mixed with `config.rs_seed_stream`). `config` should have passed validation.
+    pub fn new(config: &ControllerConfig, variant: MpcVariant, seed: u64) -> Self {
+        Self {
+            variant,
+            cfg: config.clone(),
+            params: ModelParams {
+                mass_kg: config.model_mass_kg,
+                linear_damping_nspm: config.model_linear_damping_nspm,
+                quadratic_damping_ns2pm2: config.model_quadratic_damping_ns2pm2,
+            },
+            bounds: QpBounds {
+                dtau_min_n: config.dtau_min_n,
+                dtau_max_n: config.dtau_max_n,
+                tau_min_n: config.tau_min_n,
+                tau_max_n: config.tau_max_n,
+            },
+            solver: QpSolver::new(SolverOptions {
+                max_iter: config.solver_max_iter.max(1),
+                reuse: config.solver_reuse,
+            }),
+            qp: QpProblem::default(),
+            last_outcome: None,
+            plan_tau_n: Vec::new(),
+            plan_cursor: 0,
+            rng: ChaCha8Rng::seed_from_u64(mix_seed(seed, config.rs_seed_stream)),
+            rs_escape_mps: None,
+            stats: MpcStats::default(),
+            info: None,
+        }
+    }
+
+    /// The variant.
+    pub fn variant(&self) -> MpcVariant {
+        self.variant
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> MpcStats {
+        MpcStats {
+            solver_setups: self.solver.setups,
+            solver_updates: self.solver.updates,
+            ..self.stats
+        }
+    }
+
+    /// What the last step computed.
+    pub fn last_step(&self) -> Option<&MpcStepInfo> {
+        self.info.as_ref()
+    }
+
+    fn dims(&self) -> usize {
+        if self.cfg.planar {
+            2
+        } else {
+            3
+        }
+    }
+
+    fn np(&self) -> usize {
+        self.cfg.np.max(1)
+    }
+
+    fn nc(&self) -> usize {
+        self.cfg.nc.clamp(1, self.np())
+    }
+
+    fn clamp_tau(&self, a: usize, tau: f64) -> f64 {
+        tau.max(self.bounds.tau_min_n[a])
+            .min(self.bounds.tau_max_n[a])
+    }
+
+    /// AMPC weight (eq 20–22): Q_base / (1 + e^(−K_ada |Err| + offset)).
+    pub fn adaptive_weight(&self, q_base: f64, mean_error_m: f64) -> f64 {
+        let q_ada = self.cfg.k_ada_pm * mean_error_m.abs();
+        q_base / (1.0 + (-q_ada + self.cfg.ampc_offset).exp())
+    }
+
+    /// The τ of the planned axes when the QP's answer cannot be used.
+    fn fallback_force(&mut self, input: &ControlInput<'_>, last: &Vector3<f64>) -> Vector3<f64> {
+        let dims = self.dims();
+        let target = if self.plan_cursor < self.plan_tau_n.len() {
+            let t = self.plan_tau_n[self.plan_cursor];
+            self.plan_cursor += 1;
+            t
+        } else {
+            let v = input.robot.velocity_mps;
+            let mut t = Vector3::zeros();
+            for a in 0..dims {
+                // Brake: −m v over one second, zero if the estimate is unusable.
+                let b = -self.params.mass_kg[a] * v[a];
+                t[a] = if b.is_finite() { b } else { 0.0 };
+            }
+            t
+        };
+        let mut out = Vector3::zeros();
+        for a in 0..dims {
+            let step = (target[a] - last[a])
+                .max(self.bounds.dtau_min_n[a])
+                .min(self.bounds.dtau_max_n[a]);
+            let tau = self.clamp_tau(a, last[a] + step);
+            out[a] = if tau.is_finite() { tau } else { 0.0 };
+        }
+        out
+    }
+
+    /// Depth hold (planar) and yaw hold: the PD of the configuration.
+    fn pd_terms(&self, input: &ControlInput<'_>) -> (f64, f64) {
+        let r = input.reference;
+        let z_ref = r
+            .position_m
+            .first()
+            .map_or(input.robot.position_m.z, |p| p.z);
+        let vz_ref = r.velocity_mps.first().map_or(0.0, |v| v.z);
+        let mut fz = self.cfg.kp_npm[2] * (z_ref - input.robot.position_m.z)
+            + self.cfg.kd_nspm[2] * (vz_ref - input.robot.velocity_mps.z);
+        if self.cfg.feedforward {
+            fz += self.params.linear_damping_nspm[2] * vz_ref
+                + self.params.quadratic_damping_ns2pm2[2] * vz_ref.abs() * vz_ref;
+        }
+        let fz = self.clamp_tau(2, fz);
+        let e_yaw = wrap_angle(r.yaw_rad - input.robot.yaw_rad);
+        let tz =
+            self.cfg.yaw_kp_nmprad * e_yaw - self.cfg.yaw_kd_nmsprad * input.robot.yaw_rate_radps;
+        (
+            if fz.is_finite() { fz } else { 0.0 },
+            if tz.is_finite() { tz } else { 0.0 },
+        )
+    }
+
+    fn finish(
+        &mut self,
+        input: &ControlInput<'_>,
+        planned: Vector3<f64>,
+        status: ControlStatus,
+        slack_active: bool,
+        solve_us: Option<f64>,
+    ) -> ControlOutput {
+        let (fz, tz) = self.pd_terms(input);
+        let mut force = planned;
+        if self.cfg.planar {
+            force.z = fz;
+        }
+        if matches!(status, ControlStatus::Fallback(_)) {
+            self.stats.fallbacks += 1;
+        }
+        if slack_active {
+            self.stats.slack_active_steps += 1;
+        }
+        super::sanitize(ControlOutput {
+            command: Command {
+                force_n: force,
+                torque_z_nm: tz,
+            },
+            status,
+            slack_active,
+            solve_us,
+        })
+    }
+
+    /// The VO half-planes of this step (MOAC: nearest boundaries; RS: a drawn escape for the
+    /// cones the current velocity violates, nearest boundaries for the others).
+    fn half_planes(
+        &mut self,
+        v_now: &Vector3<f64>,
+        active: &[ActiveVo],
+    ) -> (Vec<HalfPlane>, Option<Vector3<f64>>) {
+        let esc = self.cfg.vo_inside_escape_mps;
+        let nearest = |a: &ActiveVo| {
+            a.geometry
+                .nearest_half_plane(&(v_now - a.velocity_mps), &a.velocity_mps, esc)
+        };
+        if self.variant != MpcVariant::RsAmpc {
+            return (active.iter().map(nearest).collect(), None);
+        }
+        let violated: Vec<bool> = active
+            .iter()
+            .map(|a| a.geometry.is_violated_by(&(v_now - a.velocity_mps), esc))
+            .collect();
+        if !violated.iter().any(|v| *v) {
+            self.rs_escape_mps = None;
+            return (active.iter().map(nearest).collect(), None);
+        }
+        // Keep the drawn escape while it is still outside every active VO; else draw anew.
+        let keep = self
+            .rs_escape_mps
+            .filter(|v| vo::outside_all(v, active, esc) && (v - v_now).norm() > 1e-9);
+        let escape = keep.or_else(|| {
+            vo::draw_escape(
+                &mut self.rng,
+                v_now,
+                active,
+                self.cfg.rs_sample_radius_mps,
+                self.cfg.rs_max_draws,
+                esc,
+                self.cfg.planar,
+            )
+            .filter(|v| (v - v_now).norm() > 1e-9)
+        });
+        self.rs_escape_mps = escape;
+        let Some(v_esc) = escape else {
+            // No draw outside every cone: behave as MOAC this step.
+            return (active.iter().map(nearest).collect(), None);
+        };
+        let n = (v_esc - v_now).normalize();
+        let mut planes = vec![HalfPlane {
+            normal: n,
+            bound_mps: n.dot(&v_esc),
+        }];
+        for (a, bad) in active.iter().zip(&violated) {
+            if !bad {
+                planes.push(nearest(a));
+            }
+        }
+        (planes, Some(v_esc))
+    }
+
+    fn invalid_input(&self, input: &ControlInput<'_>) -> Option<String> {
+        let r = input.robot;
+        if !(input.period_s.is_finite() && input.period_s > 0.0) {
+            return Some(format!("invalid control period {}", input.period_s));
+        }
+        if !(r.position_m.iter().all(|v| v.is_finite())
+            && r.velocity_mps.iter().all(|v| v.is_finite()))
+        {
+            return Some("non-finite robot estimate".to_string());
+        }
+        if input.reference.position_m.is_empty() {
+            return Some("empty reference".to_string());
+        }
+        if !input
+            .reference
+            .position_m
+            .iter()
+            .chain(&input.reference.velocity_mps)
+            .all(|p| p.iter().all(|v| v.is_finite()))
+        {
+            return Some("non-finite reference".to_string());
+        }
+        None
+    }
+}
+
+impl Controller for MpcController {
+    fn horizon(&self) -> usize {
+        self.np()
+    }
+
+    fn step(&mut self, input: &ControlInput<'_>) -> ControlOutput {
+        self.stats.steps += 1;
+        let dims = self.dims();
+        let (np, nc) = (self.np(), self.nc());
+        let mut last = Vector3::zeros();
+        for a in 0..3 {
+            let l = input.last_force_n[a];
+            last[a] = if l.is_finite() {
+                self.clamp_tau(a, l)
+            } else {
+                0.0
+            };
+        }
+        if let Some(reason) = self.invalid_input(input) {
+            // No QP this step: nothing to dump.
+            self.last_outcome = None;
+            self.info = None;
+            let f = self.fallback_force(input, &last);
+            return self.finish(input, f, ControlStatus::Fallback(reason), false, None);
+        }
+        let robot = input.robot;
+        let pred = Prediction::new(
+            &self.params,
+            dims,
+            &robot.position_m,
+            &robot.velocity_mps,
+            &last,
+            input.period_s,
+            np,
+            nc,
+        );
+
+        // Reference at k+1..=k+Np (sample 0 is now), a short one padded with its last sample.
+        let reference = input.reference;
+        let sample = |v: &[Vector3<f64>], j: usize| -> Vector3<f64> {
+            v.get(j)
+                .or(v.last())
+                .copied()
+                .unwrap_or_else(Vector3::zeros)
+        };
+        let ref_p: Vec<Vector3<f64>> = (1..=np).map(|j| sample(&reference.position_m, j)).collect();
+        let ref_v: Vec<Vector3<f64>> = (1..=np)
+            .map(|j| sample(&reference.velocity_mps, j))
+            .collect();
+
+        // Weights: MPC fixed; AMPC from the free response's mean error (eq 20–22).
+        let mut mean_error = Vector3::zeros();
+        let mut q = [0.0; 3];
+        for (a, ax) in pred.axes.iter().enumerate() {
+            let err: f64 = ax
+                .free_position_m
+                .iter()
+                .zip(&ref_p)
+                .map(|(p, r)| p - r[a])
+                .sum::<f64>()
+                / np as f64;
+            mean_error[a] = err;
+            q[a] = if self.variant.is_adaptive() {
+                self.adaptive_weight(self.cfg.q_base_pm2[a], err)
+            } else {
+                self.cfg.q_base_pm2[a]
+            };
+        }
+        let weights = QpWeights {
+            q_position_pm2: q,
+            q_velocity_s2pm2: self.cfg.q_velocity_s2pm2,
+            r_dtau_pn2: self.cfg.r_dtau_pn2,
+            slack_quadratic_s2pm2: self.cfg.slack_quadratic_s2pm2,
+            slack_linear_spm: self.cfg.slack_linear_spm,
+        };
+
+        // VO rows (eq 23–32).
+        let (active, vo_rows, escape) = if self.variant.avoids() {
+            let active = vo::active_vos(
+                &robot.position_m,
+                input.avoidance_radius_m,
+                input.neighbours,
+                self.cfg.vo_threshold_m,
+                self.cfg.vo_margin_m,
+                self.cfg.planar,
+            );
+            let v_now = vo::flatten(robot.velocity_mps, self.cfg.planar);
+            let (planes, escape) = self.half_planes(&v_now, &active);
+            let rows: Vec<VoRow> = planes
+                .iter()
+                .map(|p| vo::to_row(p, &pred, &self.bounds, self.cfg.vo_escape_authority))
+                .collect();
+            (active, rows, escape)
+        } else {
+            (Vec::new(), Vec::new(), None)
+        };
+
+        let spec = QpSpec {
+            prediction: &pred,
+            reference_position_m: &ref_p,
+            reference_velocity_mps: &ref_v,
+            weights: &weights,
+            bounds: &self.bounds,
+            vo_rows: &vo_rows,
+        };
+        self.qp.assemble(self.cfg.qp_form, &spec);
+        self.stats.solves += 1;
+        let outcome = self.solver.solve(&self.qp);
+        let solve_us = outcome.as_ref().ok().map(|s| s.solve_us);
+        let mut info = MpcStepInfo {
+            weights_pm2: Vector3::new(q[0], q[1], q[2]),
+            mean_error_m: mean_error,
+            last_force_n: last,
+            active_neighbours: active.iter().map(|a| a.neighbour).collect(),
+            vo_rows,
+            escape_velocity_mps: escape,
+            solved: false,
+            dtau_n: Vec::new(),
+            tau_n: Vec::new(),
+            predicted_position_m: Vec::new(),
+            predicted_velocity_mps: Vec::new(),
+            slack_mps: 0.0,
+        };
+        let usable = match &outcome {
+            Ok(sol) if sol.is_usable() => Some(self.qp.plan(&sol.x)),
+            _ => None,
+        };
+        let reason = match &outcome {
+            Ok(sol) if usable.is_none() => {
+                if sol.x.iter().all(|v| v.is_finite()) {
+                    format!("solver status {}", sol.status)
+                } else {
+                    "non-finite solution".to_string()
+                }
+            }
+            Ok(_) => String::new(),
+            Err(e) => e.clone(),
+        };
+        self.last_outcome = Some(outcome);
+        let Some(plan) = usable else {
+            self.info = Some(info);
+            let f = self.fallback_force(input, &last);
+            return self.finish(input, f, ControlStatus::Fallback(reason), false, solve_us);
+        };
+
+        // τ plan; clamp away the solver's tolerance-sized bound violations.
+        let mut tau = last;
+        let mut taus = Vec::with_capacity(nc);
+        let mut dtaus = Vec::with_capacity(nc);
+        for d in &plan.dtau_n {
+            let mut next = tau;
+            for a in 0..dims {
+                let step = d[a]
+                    .max(self.bounds.dtau_min_n[a])
+                    .min(self.bounds.dtau_max_n[a]);
+                next[a] = self.clamp_tau(a, tau[a] + step);
+            }
+            dtaus.push(next - tau);
+            taus.push(next);
+            tau = next;
+        }
+        let mut pos = vec![Vector3::zeros(); np];
+        let mut vel = vec![Vector3::zeros(); np];
+        for (a, ax) in pred.axes.iter().enumerate() {
+            let du: Vec<f64> = dtaus.iter().map(|d| d[a]).collect();
+            let (p, v) = ax.predict(&du);
+            for j in 0..np {
+                pos[j][a] = p[j];
+                vel[j][a] = v[j];
+            }
+        }
+        let slack = plan.slack_mps.max(0.0);
+        let slack_active = slack > self.cfg.slack_tolerance_mps;
+        let command = taus.first().copied().unwrap_or(last);
+        self.plan_tau_n = taus.clone();
+        self.plan_cursor = 1;
+        info.solved = true;
+        info.dtau_n = dtaus;
+        info.tau_n = taus;
+        info.predicted_position_m = pos;
+        info.predicted_velocity_mps = vel;
+        info.slack_mps = slack;
+        self.info = Some(info);
+        self.finish(input, command, ControlStatus::Ok, slack_active, solve_us)
+    }
+
+    fn last_qp(&self) -> Option<QpDump> {
+        let outcome = self.last_outcome.as_ref()?;
+        if self.qp.q.is_empty() {
+            return None;
+        }
+        Some(self.solver.dump(&self.qp, outcome))
+    }
+}

@@ -1,0 +1,370 @@
+//! Velocity obstacles (VO, eq 23–32): the cone geometry and the soft half-planes MOAC and
+//! RS-AMPC put on the predicted velocities.
+//!
+//! For a neighbour at distance d (centre to centre) with combined radius
+//! r = r_rob + r_obs + margin, the VO is the cone, apex at the robot, axis towards the
+//! neighbour, half-angle α = asin(r/d), in *relative* velocity space v_rel = v − v_obs
+//! (Fig 8): a relative velocity inside it collides if both velocities stay constant.
+//!
+//! The boundary nearest v_rel (Fig 9) is the generator b in the plane of the axis and v_rel,
+//! on v_rel's side; its outward normal n (⊥ b, away from the axis) gives the half-plane
+//! n·(v − v_obs) ≥ 0, which excludes the whole cone (α < 90°) and which every relative velocity
+//! outside the cone on that side satisfies. From inside, the escape increment is the move to
+//! the projection of v_rel on b, u = −(n·v_rel) n, so the bound "n·(v − v_obs) ≥ n·v_rel + |u|"
+//! of eq 23 is the same boundary half-plane. In 2-D the plane is the plane; in 3-D the cone is
+//! circular and n is the normal of its tangent plane along b. When v_rel lies on the axis the
+//! side is starboard (to the right of the axis seen from above, as COLREGs' head-on rule).
+//! When d ≤ r the robot is already inside: the half-plane demands a relative speed
+//! `inside_escape_mps` straight away from the neighbour.
+//!
+//! The bound is demanded on every predicted velocity v_{k+j}, j = 1..=Np (eq 30–32), but never
+//! more than a fraction of what the Δτ and τ bounds can reach by step j ([`to_row`]): with one
+//! slack ε for all rows (eq 13) an unreachable first row would otherwise set ε and loosen every
+//! later row by as much, and the constraint would stop pushing.
+
+use nalgebra::Vector3;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use super::model::Prediction;
+use super::qp::{QpBounds, VoRow};
+use super::BodyEstimate;
+
+/// Where the robot stands with respect to one neighbour's VO.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum VoGeometry {
+    /// d > r: a cone.
+    Cone(VoCone),
+    /// d ≤ r: already within the combined radius.
+    Inside {
+        /// Unit vector from the neighbour to the robot.
+        away: Vector3<f64>,
+        /// Centre distance, m.
+        distance_m: f64,
+        /// Combined radius r, m.
+        radius_m: f64,
+    },
+}
+
+/// A velocity-obstacle cone (apex at the origin of relative velocity space).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VoCone {
+    /// Unit axis, from the robot towards the neighbour.
+    pub axis: Vector3<f64>,
+    /// Half-angle α = asin(r/d), rad.
+    pub half_angle_rad: f64,
+    /// Centre distance d, m.
+    pub distance_m: f64,
+    /// Combined radius r, m.
+    pub radius_m: f64,
+}
+
+/// The cone boundary nearest a relative velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Boundary {
+    /// Unit generator b of the cone.
+    pub direction: Vector3<f64>,
+    /// Unit outward normal n (⊥ b, n·axis < 0).
+    pub normal: Vector3<f64>,
+    /// The point of the ray {t b, t ≥ 0} nearest v_rel, m/s.
+    pub projection: Vector3<f64>,
+    /// The escape increment u (projection − v_rel inside the cone, zero outside), m/s.
+    pub escape_increment: Vector3<f64>,
+}
+
+/// One neighbour's active VO.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActiveVo {
+    /// Index of the neighbour in the input slice.
+    pub neighbour: usize,
+    /// Its geometry.
+    pub geometry: VoGeometry,
+    /// Its velocity (constant over the horizon), m/s.
+    pub velocity_mps: Vector3<f64>,
+}
+
+/// A velocity half-plane n·v ≥ bound in absolute velocity space.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HalfPlane {
+    /// Unit normal.
+    pub normal: Vector3<f64>,
+    /// Bound, m/s.
+    pub bound_mps: f64,
+}
+
+/// Drop z when planning in the plane.
+pub fn flatten(v: Vector3<f64>, planar: bool) -> Vector3<f64> {
+    if planar {
+        Vector3::new(v.x, v.y, 0.0)
+    } else {
+        v
+    }
+}
+
+/// The starboard unit perpendicular of a unit `axis`: axis × ẑ (x̂ × ẑ = −ŷ, right of +x);
+/// for a vertical axis, axis × x̂.
+pub fn starboard(axis: &Vector3<f64>) -> Vector3<f64> {
+    let s = axis.cross(&Vector3::z());
+    if s.norm() > 1e-9 {
+        s.normalize()
+    } else {
+        axis.cross(&Vector3::x()).normalize()
+    }
+}
+
+/// The VO geometry of a neighbour at `relative_position_m` (neighbour − robot) with combined
+/// radius `radius_m`.
+pub fn geometry(relative_position_m: &Vector3<f64>, radius_m: f64) -> VoGeometry {
+    let d = relative_position_m.norm();
+    if d <= radius_m || d < 1e-12 {
+        let away = if d > 1e-12 {
+            -relative_position_m / d
+        } else {
+            // Coincident centres: any direction is as good; pick −x deterministically.
+            -Vector3::x()
+        };
+        VoGeometry::Inside {
+            away,
+            distance_m: d,
+            radius_m,
+        }
+    } else {
+        VoGeometry::Cone(VoCone {
+            axis: relative_position_m / d,
+            half_angle_rad: (radius_m / d).asin(),
+            distance_m: d,
+            radius_m,
+        })
+    }
+}
+
+impl VoCone {
+    /// True when `v_rel` is strictly inside the cone (the zero vector is not).
+    pub fn contains(&self, v_rel: &Vector3<f64>) -> bool {
+        let n = v_rel.norm();
+        n > 1e-12 && v_rel.dot(&self.axis) > n * self.half_angle_rad.cos()
+    }
+
+    /// The boundary nearest `v_rel`, in the plane of the axis and `v_rel`.
+    pub fn nearest_boundary(&self, v_rel: &Vector3<f64>) -> Boundary {
+        let along = v_rel.dot(&self.axis);
+        let perp = v_rel - along * self.axis;
+        let side = if perp.norm() > 1e-9 * (1.0 + v_rel.norm()) {
+            perp.normalize()
+        } else {
+            starboard(&self.axis)
+        };
+        let (s, c) = self.half_angle_rad.sin_cos();
+        let direction = c * self.axis + s * side;
+        let normal = -s * self.axis + c * side;
+        let t = v_rel.dot(&direction).max(0.0);
+        let projection = t * direction;
+        let escape_increment = if self.contains(v_rel) {
+            projection - v_rel
+        } else {
+            Vector3::zeros()
+        };
+        Boundary {
+            direction,
+            normal,
+            projection,
+            escape_increment,
+        }
+    }
+}
+
+impl VoGeometry {
+    /// True when the relative velocity `v_rel` is not acceptable: inside the cone, or (when
+    /// already within r) moving away slower than `inside_escape_mps`.
+    pub fn is_violated_by(&self, v_rel: &Vector3<f64>, inside_escape_mps: f64) -> bool {
+        match self {
+            VoGeometry::Cone(c) => c.contains(v_rel),
+            VoGeometry::Inside { away, .. } => v_rel.dot(away) < inside_escape_mps,
+        }
+    }
+
+    /// MOAC's half-plane (absolute velocity) for current relative velocity `v_rel` and
+    /// neighbour velocity `v_obs`: the nearest boundary's, or straight away when inside.
+    pub fn nearest_half_plane(
+        &self,
+        v_rel: &Vector3<f64>,
+        v_obs: &Vector3<f64>,
+        inside_escape_mps: f64,
+    ) -> HalfPlane {
+        match self {
+            VoGeometry::Cone(c) => {
+                let n = c.nearest_boundary(v_rel).normal;
+                HalfPlane {
+                    normal: n,
+                    bound_mps: n.dot(v_obs),
+                }
+            }
+            VoGeometry::Inside { away, .. } => HalfPlane {
+                normal: *away,
+                bound_mps: away.dot(v_obs) + inside_escape_mps,
+            },
+        }
+    }
+}
+
+/// The active VOs: every neighbour whose centre is closer than `threshold_m`, with
+/// r = `robot_radius_m` + its radius + `margin_m`. In the plane (`planar`) z is ignored.
+pub fn active_vos(
+    robot_position_m: &Vector3<f64>,
+    robot_radius_m: f64,
+    neighbours: &[BodyEstimate],
+    threshold_m: f64,
+    margin_m: f64,
+    planar: bool,
+) -> Vec<ActiveVo> {
+    neighbours
+        .iter()
+        .enumerate()
+        .filter_map(|(i, nb)| {
+            let rel = flatten(nb.position_m - robot_position_m, planar);
+            let ok = rel.iter().all(|v| v.is_finite())
+                && nb.velocity_mps.iter().all(|v| v.is_finite())
+                && nb.avoidance_radius_m.is_finite();
+            if !ok || rel.norm() >= threshold_m {
+                return None;
+            }
+            let r = robot_radius_m + nb.avoidance_radius_m + margin_m;
+            Some(ActiveVo {
+                neighbour: i,
+                geometry: geometry(&rel, r),
+                velocity_mps: flatten(nb.velocity_mps, planar),
+            })
+        })
+        .collect()
+}
+
+/// True when absolute velocity `v` violates none of `active`.
+pub fn outside_all(v: &Vector3<f64>, active: &[ActiveVo], inside_escape_mps: f64) -> bool {
+    active.iter().all(|a| {
+        !a.geometry
+            .is_violated_by(&(v - a.velocity_mps), inside_escape_mps)
+    })
+}
+
+/// RS-AMPC's draw: a velocity uniform in the ball (disk when `planar`) of `radius_mps` about
+/// `v_now` that violates none of `active`, or `None` after `max_draws` rejections.
+pub fn draw_escape(
+    rng: &mut ChaCha8Rng,
+    v_now: &Vector3<f64>,
+    active: &[ActiveVo],
+    radius_mps: f64,
+    max_draws: u32,
+    inside_escape_mps: f64,
+    planar: bool,
+) -> Option<Vector3<f64>> {
+    for _ in 0..max_draws {
+        // Rejection from the cube keeps the draw uniform in the ball.
+        let mut d;
+        loop {
+            d = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                if planar {
+                    0.0
+                } else {
+                    rng.random_range(-1.0..1.0)
+                },
+            );
+            if d.norm_squared() <= 1.0 {
+                break;
+            }
+        }
+        let v = v_now + radius_mps * d;
+        if outside_all(&v, active, inside_escape_mps) {
+            return Some(v);
+        }
+    }
+    None
+}
+
+/// The QP row of `plane` over the horizon: β_j = min(bound, n·v_free,j + authority ·
+/// (max reachable n·v_j − n·v_free,j)), never below the free response's own n·v_free,j
+/// when that already satisfies the bound (eq 30–32 with reachable demands, see the module doc).
+pub fn to_row(
+    plane: &HalfPlane,
+    prediction: &Prediction,
+    bounds: &QpBounds,
+    authority: f64,
+) -> VoRow {
+    let np = prediction.np();
+    let mut free = vec![0.0; np];
+    let mut reach = vec![0.0; np];
+    for (a, ax) in prediction.axes.iter().enumerate() {
+        let n_a = plane.normal[a];
+        let (lo, hi) = ax.reachable_velocity(
+            bounds.dtau_min_n[a],
+            bounds.dtau_max_n[a],
+            bounds.tau_min_n[a],
+            bounds.tau_max_n[a],
+        );
+        for j in 0..np {
+            free[j] += n_a * ax.free_velocity_mps[j];
+            reach[j] += n_a * if n_a >= 0.0 { hi[j] } else { lo[j] };
+        }
+    }
+    let bound_mps = (0..np)
+        .map(|j| {
+            let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
+            plane.bound_mps.min(demand)
+        })
+        .collect();
+    VoRow {
+        normal: plane.normal,
+        bound_mps,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn head_on_goes_starboard() {
+        let g = geometry(&Vector3::new(1.0, 0.0, 0.0), 0.5);
+        let VoGeometry::Cone(c) = g else {
+            panic!("expected a cone")
+        };
+        assert!((c.half_angle_rad - std::f64::consts::FRAC_PI_6).abs() < 1e-12);
+        let v = Vector3::new(0.1, 0.0, 0.0);
+        assert!(c.contains(&v));
+        let b = c.nearest_boundary(&v);
+        // Starboard of +x is −y; the normal points further to −y and back.
+        assert!(b.direction.y < 0.0 && b.normal.y < 0.0 && b.normal.x < 0.0);
+        assert!((b.escape_increment - (b.projection - v)).norm() < 1e-15);
+        assert!(b.escape_increment.dot(&b.normal) > 0.0);
+    }
+
+    #[test]
+    fn inside_pushes_away() {
+        let g = geometry(&Vector3::new(0.3, 0.4, 0.0), 0.6);
+        let VoGeometry::Inside { away, .. } = g else {
+            panic!("expected inside")
+        };
+        assert!((away - Vector3::new(-0.6, -0.8, 0.0)).norm() < 1e-12);
+        let hp = g.nearest_half_plane(&Vector3::zeros(), &Vector3::new(0.1, 0.0, 0.0), 0.05);
+        assert!((hp.bound_mps - (-0.06 + 0.05)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn threshold_selects_neighbours() {
+        let nb = |x: f64| BodyEstimate {
+            position_m: Vector3::new(x, 0.0, 3.0),
+            velocity_mps: Vector3::zeros(),
+            avoidance_radius_m: 0.1,
+            is_robot: false,
+        };
+        let list = [nb(1.0), nb(1.3), nb(0.5)];
+        let act = active_vos(&Vector3::zeros(), 0.3, &list, 1.2, 0.05, true);
+        assert_eq!(
+            act.iter().map(|a| a.neighbour).collect::<Vec<_>>(),
+            vec![0, 2]
+        );
+        // In 3-D the 3 m depth difference puts them all beyond the threshold.
+        assert!(active_vos(&Vector3::zeros(), 0.3, &list, 1.2, 0.05, false).is_empty());
+    }
+}
