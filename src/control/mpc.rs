@@ -94,6 +94,8 @@ pub struct MpcStepInfo {
     pub predicted_velocity_mps: Vec<Vector3<f64>>,
     /// The slack ε, m/s.
     pub slack_mps: f64,
+    /// clarabel's iterations (0 when it did not run).
+    pub iterations: u32,
 }
 
 /// An MPC-family controller of one robot.
@@ -488,6 +490,7 @@ impl Controller for MpcController {
             predicted_position_m: Vec::new(),
             predicted_velocity_mps: Vec::new(),
             slack_mps: 0.0,
+            iterations: outcome.as_ref().map_or(0, |s| s.iterations),
         };
         let usable = match &outcome {
             Ok(sol) if sol.is_usable() => Some(self.qp.plan(&sol.x)),

@@ -31,12 +31,27 @@ use super::model::Prediction;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum QpForm {
+    /// Condensed while its dense part is small, dims·Nc·(n_vo·Np + Nc) ≤ 700 entries, else
+    /// sparse: the faster of the two on either side in `benches/mpc.rs` (the default).
+    #[default]
+    Auto,
     /// Variables Δτ over Nc (and ε): dense Hessian Θᵀ Q Θ + R (eq 14).
     Condensed,
     /// Variables positions, velocities and forces over the horizon (and ε) tied by the model
-    /// as equality constraints: larger but sparse. The default: faster in `benches/mpc.rs`.
-    #[default]
+    /// as equality constraints: larger but sparse.
     Sparse,
+}
+
+impl QpForm {
+    /// The concrete form for a QP of `dims` axes, horizons `np`/`nc` and `n_vo` VO
+    /// half-planes (`Auto` resolved).
+    pub fn resolve(self, dims: usize, np: usize, nc: usize, n_vo: usize) -> QpForm {
+        match self {
+            QpForm::Auto if dims * nc * (n_vo * np + nc) <= 700 => QpForm::Condensed,
+            QpForm::Auto => QpForm::Sparse,
+            f => f,
+        }
+    }
 }
 
 /// A soft velocity half-plane over the horizon: n·v_{k+j} ≥ bound_j − ε, j = 1..=Np (eq 30–32).
@@ -96,7 +111,7 @@ pub struct QpSpec<'a> {
 /// One assembled QP in clarabel's form (buffers are reused between steps).
 #[derive(Debug, Clone)]
 pub struct QpProblem {
-    /// The formulation.
+    /// The formulation (never `Auto`: resolved at assembly).
     pub form: QpForm,
     /// Planned axes.
     pub dims: usize,
@@ -219,7 +234,7 @@ pub struct QpDump {
 impl Default for QpProblem {
     fn default() -> Self {
         Self {
-            form: QpForm::Sparse,
+            form: QpForm::Condensed,
             dims: 0,
             np: 0,
             nc: 0,
@@ -290,17 +305,17 @@ impl QpProblem {
     /// Assemble the QP of `spec` in `form`, reusing this problem's buffers.
     pub fn assemble(&mut self, form: QpForm, spec: &QpSpec<'_>) {
         let pred = spec.prediction;
-        self.form = form;
         self.dims = pred.dims();
         self.np = pred.np();
         self.nc = pred.nc();
         self.n_vo = spec.vo_rows.len();
+        self.form = form.resolve(self.dims, self.np, self.nc, self.n_vo);
         self.last_force_n.clear();
         self.last_force_n
             .extend(pred.axes.iter().map(|ax| ax.initial.last_force_n));
-        match form {
+        match self.form {
             QpForm::Condensed => self.assemble_condensed(spec),
-            QpForm::Sparse => self.assemble_sparse(spec),
+            QpForm::Sparse | QpForm::Auto => self.assemble_sparse(spec),
         }
     }
 
@@ -613,7 +628,8 @@ fn decode_dtau(
     (0..dims)
         .map(|a| match form {
             QpForm::Condensed => (0..nc).map(|i| at(a * nc + i)).collect(),
-            QpForm::Sparse => {
+            // A problem's form is resolved; `Auto` here would be a sparse one.
+            QpForm::Sparse | QpForm::Auto => {
                 let nb = 2 * np + nc;
                 let mut prev = last_force_n.get(a).copied().unwrap_or(0.0);
                 (0..nc)
@@ -752,12 +768,21 @@ impl QpSolver {
         }
     }
 
-    /// The settings every solve uses: quiet, no presolve (so data updates stay allowed).
+    /// The settings every solve uses: quiet, no presolve (so data updates stay allowed), gap
+    /// tolerance 1e-6, no iterative refinement.
     pub fn settings(&self) -> DefaultSettings<f64> {
         DefaultSettings {
             max_iter: self.options.max_iter,
             verbose: false,
             presolve_enable: false,
+            // A duality gap of 1e-6 leaves forces ~1e-4 N from their optimum near active
+            // bounds, far below what the actuators resolve; feasibility stays at clarabel's
+            // 1e-8 so the bounds hold tightly.
+            tol_gap_abs: 1e-6,
+            tol_gap_rel: 1e-6,
+            // Iterative refinement cost ~30 % of a solve in `benches/mpc.rs` and changed no
+            // solution beyond the tolerances.
+            iterative_refinement_enable: false,
             ..DefaultSettings::default()
         }
     }
@@ -1002,7 +1027,8 @@ mod tests {
             );
             assert!((c0 - c1).abs() <= 1e-5 * (1.0 + c0.abs()), "{c0} vs {c1}");
             for (d0, d1) in plans[0].dtau_n.iter().zip(&plans[1].dtau_n) {
-                assert!((d0 - d1).norm() < 1e-4, "{d0:?} vs {d1:?}");
+                // Gap tolerance 1e-6: a force near an active bound sits ~1e-4 N inside it.
+                assert!((d0 - d1).norm() < 1e-3, "{d0:?} vs {d1:?}");
             }
         }
     }

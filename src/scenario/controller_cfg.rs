@@ -51,7 +51,7 @@ pub struct ControllerConfig {
 
     /// MPC: prediction horizon Np, steps (20).
     pub np: usize,
-    /// MPC: control horizon Nc ≤ Np, steps (10); inputs are held after Nc.
+    /// MPC: control horizon Nc ≤ Np, steps (5); inputs are held after Nc.
     pub nc: usize,
     /// MPC: base position-tracking weight Q per world axis, 1/m² (10, 10, 10) (eq 14).
     pub q_base_pm2: [f64; 3],
@@ -101,7 +101,8 @@ pub struct ControllerConfig {
     pub model_linear_damping_nspm: [f64; 3],
     /// MPC model: quadratic damping D_nl per world axis, N s²/m² (18, 18, 30).
     pub model_quadratic_damping_ns2pm2: [f64; 3],
-    /// MPC: `sparse` (default, faster in the bench) or `condensed` QP form.
+    /// MPC: QP form: `auto` (default: `condensed` while its dense part is small, else `sparse`;
+    /// see `control::qp::QpForm`), `condensed` or `sparse`.
     pub qp_form: QpForm,
     /// MPC: clarabel's iteration limit, count (200); 1 forces a fallback (for tests).
     pub solver_max_iter: u32,
@@ -120,7 +121,7 @@ impl Default for ControllerConfig {
             yaw_kd_nmsprad: 0.1,
             feedforward: true,
             np: 20,
-            nc: 10,
+            nc: 5,
             q_base_pm2: [10.0, 10.0, 10.0],
             q_velocity_s2pm2: [0.0, 0.0, 0.0],
             r_dtau_pn2: [2.0, 2.0, 2.0],
@@ -144,7 +145,7 @@ impl Default for ControllerConfig {
             model_mass_kg: [6.5; 3],
             model_linear_damping_nspm: [2.0, 2.0, 3.0],
             model_quadratic_damping_ns2pm2: [18.0, 18.0, 30.0],
-            qp_form: QpForm::Sparse,
+            qp_form: QpForm::Auto,
             solver_max_iter: 200,
             solver_reuse: true,
         }
@@ -327,7 +328,7 @@ mod tests {
         assert_eq!(cfg.kind, ControllerKind::MoacAmpc);
         assert_eq!(cfg.qp_form, QpForm::Condensed);
         assert_eq!(cfg.np, 15);
-        assert_eq!(cfg.nc, 10);
+        assert_eq!(cfg.nc, 5);
         let cfg: ControllerConfig = toml::from_str("kind = \"rs-ampc\"").unwrap();
         assert_eq!(cfg.kind, ControllerKind::RsAmpc);
     }

@@ -282,9 +282,9 @@ fn check_qp_step(ctl: &MpcController, cfg: &ControllerConfig, dims: usize) -> (b
         return (false, false);
     }
     let dtau = dump.dtau_n().expect("solution");
-    for a in 0..dims {
+    for (a, seq) in dtau.iter().enumerate().take(dims) {
         let mut tau = dump.last_force_n[a];
-        for d in &dtau[a] {
+        for d in seq {
             tau += d;
             assert!(
                 *d >= cfg.dtau_min_n[a] - 1e-6 && *d <= cfg.dtau_max_n[a] + 1e-6,
