@@ -300,12 +300,13 @@ fn check_qp_step(ctl: &MpcController, cfg: &ControllerConfig, dims: usize) -> (b
     let slack = dump.slack_mps().expect("slack");
     let zero_slack = slack <= cfg.slack_tolerance_mps;
     if zero_slack {
+        // "Zero" is below the slack tolerance: a row may miss its bound by that much.
         for row in &info.vo_rows {
             for (j, v) in info.predicted_velocity_mps.iter().enumerate() {
                 let nv = row.normal.dot(v);
                 assert!(
-                    nv >= row.bound_mps[j] - 1e-6,
-                    "VO row j={j}: {nv} < {}",
+                    nv >= row.bound_mps[j] - slack - 1e-6,
+                    "VO row j={j}: {nv} < {} (slack {slack})",
                     row.bound_mps[j]
                 );
             }
@@ -680,6 +681,54 @@ fn qp_dump_roundtrips_through_json() {
     for col in 0..back.p.ncols {
         for k in back.p.colptr[col]..back.p.colptr[col + 1] {
             assert!(back.p.rowval[k] <= col);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Random states, references, last forces and neighbours: every solved QP keeps Δτ and τ
+    /// within bounds, every VO row holds when the slack is zero, every command is finite.
+    #[test]
+    fn random_steps_respect_bounds_and_vo_rows(
+        planar in any::<bool>(),
+        sparse in any::<bool>(),
+        v in vec_strategy(false, -0.3, 0.3),
+        goal in vec_strategy(false, -2.0, 2.0),
+        last in vec_strategy(false, -1.6, 1.6),
+        nbs in proptest::collection::vec(
+            (vec_strategy(false, -1.1, 1.1), vec_strategy(false, -0.15, 0.15), 0.05f64..0.4),
+            0..4,
+        ),
+        rs in any::<bool>(),
+        seed in any::<u64>(),
+    ) {
+        let kind = if rs { ControllerKind::RsAmpc } else { ControllerKind::MoacAmpc };
+        let c = ControllerConfig {
+            planar,
+            qp_form: if sparse { QpForm::Sparse } else { QpForm::Condensed },
+            ..cfg(kind)
+        };
+        let mut ctl = MpcController::new(&c, variant_of(kind), seed);
+        let robot = RobotEstimate { velocity_mps: v, ..still_robot() };
+        let neighbours: Vec<BodyEstimate> = nbs
+            .iter()
+            .map(|(p, nv, r)| BodyEstimate {
+                position_m: *p,
+                velocity_mps: *nv,
+                avoidance_radius_m: *r,
+                is_robot: false,
+            })
+            .collect();
+        let reference = line_reference(goal, Vector3::new(0.05, 0.0, 0.0), 0.0, 10.0, c.np);
+        let out = ctl.step(&input(0.0, &robot, &reference, &neighbours, last));
+        prop_assert!(out.command.is_finite());
+        let (solved, _) = check_qp_step(&ctl, &c, if planar { 2 } else { 3 });
+        prop_assert!(solved, "status {:?}", out.status);
+        prop_assert_eq!(out.status, ControlStatus::Ok);
+        for a in 0..3 {
+            prop_assert!(out.command.force_n[a].abs() <= 1.5 + 1e-9);
         }
     }
 }
