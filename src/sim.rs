@@ -27,6 +27,9 @@ use crate::scenario::Scenario;
 use crate::sensing::{Estimates, Sensing};
 use crate::world::{BodyState, PairKind, World, WorldError};
 
+/// Random stream of the controllers (RS-AMPC's escape draws), one seed per robot.
+const CONTROLLER_SEED_STREAM: u64 = 0x434f_4e54;
+
 /// What one control step leaves for the outputs: the state at its start and what was decided.
 #[derive(Debug, Clone, Default)]
 pub struct StepRecord {
@@ -89,7 +92,14 @@ impl<'a> Simulation<'a> {
             controllers: scenario
                 .robots
                 .iter()
-                .map(|r| build_controller(&scenario.controller, &r.plant))
+                .enumerate()
+                .map(|(i, r)| {
+                    build_controller(
+                        &scenario.controller,
+                        &r.plant,
+                        scenario.derived_seed(CONTROLLER_SEED_STREAM, i as u64),
+                    )
+                })
                 .collect(),
             actuators: scenario
                 .robots

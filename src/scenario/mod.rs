@@ -543,6 +543,18 @@ impl Scenario {
             .unwrap_or_else(|| format!("obstacle-{}", index + 1))
     }
 
+    /// A seed for random stream `stream`, item `index`, derived from the scenario seed
+    /// (SplitMix64 finaliser: distinct, well-mixed seeds for every robot and purpose).
+    pub fn derived_seed(&self, stream: u64, index: u64) -> u64 {
+        let mut z = self
+            .seed
+            .wrapping_add(stream.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+            .wrapping_add(index.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03));
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
     /// Physics steps per control period (validated to be a whole number ≥ 1).
     pub fn physics_steps_per_control(&self) -> u32 {
         (self.control_period_s / self.physics_dt_s).round().max(1.0) as u32
