@@ -451,6 +451,7 @@ impl Controller for MpcController {
                 input.avoidance_radius_m,
                 input.neighbours,
                 self.cfg.vo_threshold_m,
+                self.cfg.vo_threshold_measure,
                 self.cfg.vo_margin_m,
                 self.cfg.planar,
             );

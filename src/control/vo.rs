@@ -209,11 +209,28 @@ impl VoGeometry {
 
 /// The active VOs: every neighbour whose centre is closer than `threshold_m`, with
 /// r = `robot_radius_m` + its radius + `margin_m`. In the plane (`planar`) z is ignored.
+/// What the VO threshold is compared with.
+///
+/// The paper's pool runs start avoiding "when the distance between the robot and the obstacle
+/// is 0.7 m", while its Fig 11 sets a 1.2 m threshold for a 1.2 m radius sum, which only a
+/// threshold on the clearance can honour: we default to the clearance and keep the other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VoThresholdMeasure {
+    /// Centre distance minus both avoidance radii (default).
+    #[default]
+    Clearance,
+    /// Centre distance.
+    Centre,
+}
+
+/// Neighbours within the threshold (measured as `measure` says) and their cones.
 pub fn active_vos(
     robot_position_m: &Vector3<f64>,
     robot_radius_m: f64,
     neighbours: &[BodyEstimate],
     threshold_m: f64,
+    measure: VoThresholdMeasure,
     margin_m: f64,
     planar: bool,
 ) -> Vec<ActiveVo> {
@@ -225,7 +242,13 @@ pub fn active_vos(
             let ok = rel.iter().all(|v| v.is_finite())
                 && nb.velocity_mps.iter().all(|v| v.is_finite())
                 && nb.avoidance_radius_m.is_finite();
-            if !ok || rel.norm() >= threshold_m {
+            let distance_m = match measure {
+                VoThresholdMeasure::Centre => rel.norm(),
+                VoThresholdMeasure::Clearance => {
+                    rel.norm() - robot_radius_m - nb.avoidance_radius_m
+                }
+            };
+            if !ok || distance_m >= threshold_m {
                 return None;
             }
             let r = robot_radius_m + nb.avoidance_radius_m + margin_m;
@@ -359,12 +382,29 @@ mod tests {
             is_robot: false,
         };
         let list = [nb(1.0), nb(1.3), nb(0.5)];
-        let act = active_vos(&Vector3::zeros(), 0.3, &list, 1.2, 0.05, true);
+        let act = active_vos(
+            &Vector3::zeros(),
+            0.3,
+            &list,
+            1.2,
+            VoThresholdMeasure::Centre,
+            0.05,
+            true,
+        );
         assert_eq!(
             act.iter().map(|a| a.neighbour).collect::<Vec<_>>(),
             vec![0, 2]
         );
         // In 3-D the 3 m depth difference puts them all beyond the threshold.
-        assert!(active_vos(&Vector3::zeros(), 0.3, &list, 1.2, 0.05, false).is_empty());
+        assert!(active_vos(
+            &Vector3::zeros(),
+            0.3,
+            &list,
+            1.2,
+            VoThresholdMeasure::Centre,
+            0.05,
+            false
+        )
+        .is_empty());
     }
 }

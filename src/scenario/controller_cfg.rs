@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::FieldIssue;
+use crate::control::vo::VoThresholdMeasure;
 use crate::control::QpForm;
 
 /// Which controller every robot runs.
@@ -79,8 +80,11 @@ pub struct ControllerConfig {
     pub ampc_offset: f64,
     /// MPC: plan in the horizontal plane (x, y) and hold depth with the PD (true); false: 3-D.
     pub planar: bool,
-    /// MOAC: centre distance under which a neighbour's VO cone is active, m (1.2).
+    /// MOAC: distance (see `vo_threshold_measure`) under which a neighbour's VO cone is active, m (1.2).
     pub vo_threshold_m: f64,
+    /// MOAC: what `vo_threshold_m` is compared with: `clearance` (default: centre distance minus
+    /// both avoidance radii) or `centre` (centre distance).
+    pub vo_threshold_measure: VoThresholdMeasure,
     /// MOAC: margin added to r_rob + r_obs in the cone's radius, m (0.05).
     pub vo_margin_m: f64,
     /// MOAC: relative speed away from a neighbour demanded when already within r, m/s (0.05).
@@ -136,6 +140,7 @@ impl Default for ControllerConfig {
             ampc_offset: 2.5,
             planar: true,
             vo_threshold_m: 1.2,
+            vo_threshold_measure: VoThresholdMeasure::Clearance,
             vo_margin_m: 0.05,
             vo_inside_escape_mps: 0.05,
             vo_escape_authority: 0.8,
