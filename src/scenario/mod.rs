@@ -5,11 +5,13 @@
 //! [`load_scenario_str`], which parse, apply `--set` overrides, and validate; a [`Scenario`]
 //! that exists has passed validation.
 
+mod camera_cfg;
 mod controller_cfg;
 mod currents_cfg;
 mod load;
 mod validate;
 
+pub use camera_cfg::CameraConfig;
 pub use controller_cfg::{ControllerConfig, ControllerKind};
 pub use currents_cfg::{
     CirculationConfig, CurrentsConfig, GaussMarkovConfig, GustsConfig, SteadyConfig, WakesConfig,
@@ -496,15 +498,22 @@ pub enum SensingMode {
     /// The controller sees ground truth.
     #[default]
     Truth,
+    /// Ground truth with sensor noise and latency (no renderer needed).
+    Noisy,
+    /// The whole UAV camera loop: render, track, filter.
+    Camera,
 }
 
 /// What the controller sees.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SensingConfig {
-    /// `truth` (default).
+    /// `truth` (default), `noisy` or `camera`.
     #[serde(default)]
     pub mode: SensingMode,
+    /// The overhead camera (used by `camera` mode and `shoal frames`).
+    #[serde(default)]
+    pub camera: CameraConfig,
 }
 
 /// What a run writes.

@@ -3,6 +3,10 @@
 //! `truth` mode hands the ground truth through unchanged. The estimates are the only view of
 //! the world that planning and control get.
 
+mod camera;
+
+pub use camera::CameraModel;
+
 use crate::control::{BodyEstimate, RobotEstimate};
 use crate::scenario::{Scenario, SensingMode};
 use crate::world::BodyState;
@@ -39,7 +43,8 @@ impl Sensing {
     /// Estimates from the true states of robots and obstacles.
     pub fn sense(&mut self, robots: &[BodyState], obstacles: &[BodyState]) -> Estimates {
         match self.mode {
-            SensingMode::Truth => Estimates {
+            // Placeholder until the camera work: noisy and camera modes see truth.
+            SensingMode::Truth | SensingMode::Noisy | SensingMode::Camera => Estimates {
                 robots: robots.iter().map(robot_estimate).collect(),
                 obstacles: obstacles
                     .iter()

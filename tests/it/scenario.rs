@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
-    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, CenterConfig,
-    FormationConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override, PathConfig, PathEnd,
-    PlantConfig, PoolConfig, PoolKind, ReferenceConfig, ReferenceKind, RobotConfig, Scenario,
-    ScenarioError, ScenarioIssue, SensingConfig, VariantConfig,
+    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, CameraConfig,
+    CenterConfig, FormationConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override,
+    PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind, ReferenceConfig, ReferenceKind,
+    RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig, VariantConfig,
 };
 
 const MINIMAL: &str =
@@ -488,6 +488,7 @@ fn readme_documents_every_field_with_its_default() {
         ),
         section::<VariantConfig>("`[[variants]]`", "name = \"a\"\n"),
         section::<SensingConfig>("`[sensing]`", ""),
+        section::<CameraConfig>("`[sensing.camera]`", ""),
         section::<OutputsConfig>("`[outputs]`", ""),
     ];
     for heading in ["`[currents]`", "`[controller]`"] {
