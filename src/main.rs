@@ -39,6 +39,9 @@ enum Command {
         /// Override a field: path.to.field=value (repeatable).
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<Override>,
+        /// Write the QP of robot ROBOT (id or 0-based index) at control step STEP as JSON (repeatable).
+        #[arg(long = "dump-qp", value_name = "ROBOT:STEP")]
+        dump_qp: Vec<shoal::run::QpDumpRequest>,
     },
     /// Check scenario files without running them.
     Validate {
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
             out,
             seed,
             set,
+            dump_qp,
         } => {
             let scenario = match load(&file, seed, &set) {
                 Ok(s) => s,
@@ -72,7 +76,21 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_BAD_INPUT);
                 }
             };
-            match run(&scenario, out, cli.quiet) {
+            if let Some(bad) = dump_qp.iter().find(|d| d.robot_index(&scenario).is_none()) {
+                eprintln!(
+                    "error: --dump-qp {}:{}: no robot `{}` in {} (ids: {})",
+                    bad.robot,
+                    bad.step,
+                    bad.robot,
+                    file.display(),
+                    (0..scenario.robots.len())
+                        .map(|i| scenario.robot_id(i))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+            match run(&scenario, out, cli.quiet, &dump_qp) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -160,17 +178,24 @@ fn progress_bar(quiet: bool, len: u64, name: &str) -> Option<indicatif::Progress
 fn run_options(
     bar: Option<&indicatif::ProgressBar>,
     interrupt: &Arc<AtomicBool>,
+    dump_qp: &[shoal::run::QpDumpRequest],
 ) -> shoal::run::RunOptions {
     let progress: Option<Box<dyn FnMut(u64, u64)>> = bar.cloned().map(|b| {
         Box::new(move |done: u64, _total: u64| b.set_position(done)) as Box<dyn FnMut(u64, u64)>
     });
     shoal::run::RunOptions {
+        dump_qp: dump_qp.to_vec(),
         interrupt: Some(Arc::clone(interrupt)),
         progress,
     }
 }
 
-fn run(scenario: &Scenario, out: Option<PathBuf>, quiet: bool) -> anyhow::Result<ExitCode> {
+fn run(
+    scenario: &Scenario,
+    out: Option<PathBuf>,
+    quiet: bool,
+    dump_qp: &[shoal::run::QpDumpRequest],
+) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
     let interrupt = Arc::new(AtomicBool::new(false));
     {
@@ -185,7 +210,7 @@ fn run(scenario: &Scenario, out: Option<PathBuf>, quiet: bool) -> anyhow::Result
                 indicatif::ProgressBar::finish_and_clear(&b);
             }
             let bar = progress_bar(quiet, scenario.control_steps(), name);
-            let options = run_options(bar.as_ref(), &interrupt);
+            let options = run_options(bar.as_ref(), &interrupt, dump_qp);
             bars.extend(bar);
             options
         })
@@ -203,9 +228,12 @@ fn run(scenario: &Scenario, out: Option<PathBuf>, quiet: bool) -> anyhow::Result
         });
     }
     let bar = progress_bar(quiet, scenario.control_steps(), &scenario.name);
-    let summary =
-        shoal::run::run_scenario(scenario, &out_dir, run_options(bar.as_ref(), &interrupt))
-            .with_context(|| format!("running {}", scenario.name))?;
+    let summary = shoal::run::run_scenario(
+        scenario,
+        &out_dir,
+        run_options(bar.as_ref(), &interrupt, dump_qp),
+    )
+    .with_context(|| format!("running {}", scenario.name))?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -367,6 +395,18 @@ fn print_summary(s: &shoal::run::RunSummary, out_dir: &std::path::Path) {
                 .unwrap_or_else(|| "not reached".to_string()),
             r.control_effort_ns
         );
+        if r.qp.solves > 0 {
+            println!(
+                "  {:<12} qp {} solves, {} failures, {} fallbacks, p50 {:.0} us, p99 {:.0} us, slack active {} steps",
+                "",
+                r.qp.solves,
+                r.qp.failures,
+                r.qp.fallbacks,
+                r.qp.p50_us.unwrap_or(0.0),
+                r.qp.p99_us.unwrap_or(0.0),
+                r.slack_active_steps
+            );
+        }
     }
     for p in &s.pairs {
         println!(

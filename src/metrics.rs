@@ -4,6 +4,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
+use crate::control::{ControlOutput, ControlStatus};
 use crate::scenario::Scenario;
 
 /// Kind of a monitored pair.
@@ -58,8 +59,40 @@ pub struct RobotSummary {
     pub max_abs_tau_n: f64,
     /// Physics steps in which the actuators saturated.
     pub saturated_steps: u64,
-    /// Control steps whose command was a fallback.
+    /// Largest |component| of the change of commanded force between control steps (Δτ), N.
+    pub max_abs_dtau_n: f64,
+    /// Path length over reference path length, minus 1 (null for a zero-length reference).
+    pub path_excess_ratio: Option<f64>,
+    /// Control steps whose soft (slack) constraint was active.
+    pub slack_active_steps: u64,
+    /// The controller's QP solves.
+    pub qp: QpSummary,
+}
+
+/// A robot's QP statistics. Latencies are wall-clock: they differ between runs of one seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct QpSummary {
+    /// QPs solved (whatever the outcome).
+    pub solves: u64,
+    /// QPs whose answer could not be used (status other than solved / almost solved, or non-finite).
+    pub failures: u64,
+    /// Control steps whose command was a safe fallback (QP failures and bad inputs).
     pub fallbacks: u64,
+    /// Median solve time, µs (null without solves).
+    pub p50_us: Option<f64>,
+    /// 99th-percentile solve time, µs (null without solves).
+    pub p99_us: Option<f64>,
+}
+
+/// The `q`-quantile (0…1) of `values` by nearest rank (None when empty).
+pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let rank = (q.clamp(0.0, 1.0) * v.len() as f64).ceil().max(1.0) as usize;
+    v.get(rank - 1).copied()
 }
 
 /// Summary of one monitored pair.
@@ -94,6 +127,12 @@ struct RobotAcc {
     max_abs_tau_n: f64,
     saturated_steps: u64,
     fallbacks: u64,
+    qp_failures: u64,
+    qp_solves: u64,
+    slack_active_steps: u64,
+    solve_us: Vec<f64>,
+    max_abs_dtau_n: f64,
+    last_command_n: Option<Vector3<f64>>,
 }
 
 #[derive(Debug, Clone)]
@@ -138,6 +177,12 @@ impl Metrics {
                 max_abs_tau_n: 0.0,
                 saturated_steps: 0,
                 fallbacks: 0,
+                qp_failures: 0,
+                qp_solves: 0,
+                slack_active_steps: 0,
+                solve_us: Vec::new(),
+                max_abs_dtau_n: 0.0,
+                last_command_n: None,
             })
             .collect();
         let mut pairs = Vec::new();
@@ -239,10 +284,29 @@ impl Metrics {
         }
     }
 
-    /// Robot `i` sent a fallback command.
-    pub fn observe_fallback(&mut self, i: usize) {
+    /// Robot `i`'s control step: its output (after sanitising) and the command it sent.
+    pub fn observe_control(&mut self, i: usize, output: &ControlOutput) {
         if let Some(r) = self.robots.get_mut(i) {
-            r.fallbacks += 1;
+            if matches!(output.status, ControlStatus::Fallback(_)) {
+                r.fallbacks += 1;
+            }
+            if output.qp_failed {
+                r.qp_failures += 1;
+            }
+            if output.slack_active {
+                r.slack_active_steps += 1;
+            }
+            if let Some(us) = output.solve_us {
+                r.solve_us.push(us);
+            }
+            if output.solve_us.is_some() || output.qp_failed {
+                r.qp_solves += 1;
+            }
+            let f = output.command.force_n;
+            if let Some(last) = r.last_command_n {
+                r.max_abs_dtau_n = r.max_abs_dtau_n.max((f - last).amax());
+            }
+            r.last_command_n = Some(f);
         }
     }
 
@@ -296,7 +360,19 @@ impl Metrics {
                     control_effort_ns: r.effort_ns,
                     max_abs_tau_n: r.max_abs_tau_n,
                     saturated_steps: r.saturated_steps,
-                    fallbacks: r.fallbacks,
+                    max_abs_dtau_n: r.max_abs_dtau_n,
+                    path_excess_ratio: {
+                        let reference = self.reference_lengths_m.get(i).copied().unwrap_or(0.0);
+                        (reference > 0.0).then(|| r.path_length_m / reference - 1.0)
+                    },
+                    slack_active_steps: r.slack_active_steps,
+                    qp: QpSummary {
+                        solves: r.qp_solves,
+                        failures: r.qp_failures,
+                        fallbacks: r.fallbacks,
+                        p50_us: quantile(&r.solve_us, 0.5),
+                        p99_us: quantile(&r.solve_us, 0.99),
+                    },
                 }
             })
             .collect()
@@ -422,5 +498,20 @@ mod tests {
         assert_eq!(p.t_min_s, 2.0);
         assert!((p.min_clearance_m - (0.29 - 0.6)).abs() < 1e-12);
         assert_eq!(m.total_contacts(), 2);
+    }
+}
+
+#[cfg(test)]
+mod quantile_tests {
+    use super::quantile;
+
+    #[test]
+    fn nearest_rank_quantiles() {
+        let v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.5), Some(50.0));
+        assert_eq!(quantile(&v, 0.99), Some(99.0));
+        assert_eq!(quantile(&v, 1.0), Some(100.0));
+        assert_eq!(quantile(&[3.0], 0.99), Some(3.0));
+        assert_eq!(quantile(&[], 0.5), None);
     }
 }

@@ -24,6 +24,16 @@ pub enum RunError {
     /// Outputs could not be written.
     #[error("cannot write outputs: {0}")]
     Output(#[from] OutputError),
+    /// A `--dump-qp` request names no robot of the scenario.
+    #[error("--dump-qp {robot}:{step}: no robot `{robot}` in the scenario (ids: {ids})")]
+    UnknownRobot {
+        /// As requested.
+        robot: String,
+        /// As requested.
+        step: u64,
+        /// The scenario's robot ids.
+        ids: String,
+    },
 }
 
 /// How a run ended.
@@ -75,9 +85,54 @@ pub struct RunSummary {
     pub pairs: Vec<PairSummary>,
 }
 
+/// A request to write the QP robot `robot` solved at control step `step` (0-based).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct QpDumpRequest {
+    /// Robot id (or 0-based index).
+    pub robot: String,
+    /// Control step, 0-based.
+    pub step: u64,
+}
+
+impl std::str::FromStr for QpDumpRequest {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (robot, step) = s
+            .rsplit_once(':')
+            .ok_or_else(|| format!("`{s}`: expected ROBOT:STEP, e.g. robot-1:120"))?;
+        let step = step
+            .trim()
+            .parse::<u64>()
+            .map_err(|_| format!("`{s}`: STEP must be a whole number of control steps"))?;
+        if robot.trim().is_empty() {
+            return Err(format!("`{s}`: ROBOT is empty"));
+        }
+        Ok(Self {
+            robot: robot.trim().to_string(),
+            step,
+        })
+    }
+}
+
+impl QpDumpRequest {
+    /// The robot's index in `scenario`: by id, else as a 0-based index.
+    pub fn robot_index(&self, scenario: &Scenario) -> Option<usize> {
+        (0..scenario.robots.len())
+            .find(|&i| scenario.robot_id(i) == self.robot)
+            .or_else(|| {
+                self.robot
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|&i| i < scenario.robots.len())
+            })
+    }
+}
+
 /// Options of [`run_scenario`].
 #[derive(Default)]
 pub struct RunOptions {
+    /// QPs to write as `qp_<robot>_<step>.json` (see [`crate::control::QpDump`]).
+    pub dump_qp: Vec<QpDumpRequest>,
     /// Set from another thread (a Ctrl-C handler) to stop the run early.
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Called after each control step with (steps done, steps in all).
@@ -94,6 +149,20 @@ pub fn run_scenario(
     mut options: RunOptions,
 ) -> Result<RunSummary, RunError> {
     let started = Instant::now();
+    let mut dumps: Vec<(usize, u64, String)> = Vec::new();
+    for d in &options.dump_qp {
+        let i = d
+            .robot_index(scenario)
+            .ok_or_else(|| RunError::UnknownRobot {
+                robot: d.robot.clone(),
+                step: d.step,
+                ids: (0..scenario.robots.len())
+                    .map(|i| scenario.robot_id(i))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })?;
+        dumps.push((i, d.step, scenario.robot_id(i)));
+    }
     output::create_dir(out_dir)?;
     output::write_atomic(
         &out_dir.join("scenario.toml"),
@@ -145,6 +214,17 @@ pub fn run_scenario(
         }
         let k = sim.control_steps_done();
         let record = sim.step();
+        for (i, step, id) in &dumps {
+            if *step == k {
+                let path = out_dir.join(format!("qp_{id}_{k}.json"));
+                match sim.last_qp(*i) {
+                    Some(qp) => output::write_json(&path, &qp)?,
+                    None => {
+                        tracing::warn!(robot = %id, step = k, "no QP to dump: the controller solves none")
+                    }
+                }
+            }
+        }
         if let Some(w) = writer.as_mut() {
             if k % every == 0 {
                 if let Err(e) = write_rows(w, &record, &robot_ids, &obstacle_ids) {

@@ -142,6 +142,11 @@ impl<'a> Simulation<'a> {
         self.data.physics_step
     }
 
+    /// The QP robot `i`'s controller solved at its latest step (QP-based controllers only).
+    pub fn last_qp(&self, i: usize) -> Option<crate::control::QpDump> {
+        self.data.controllers.get(i).and_then(|c| c.last_qp())
+    }
+
     /// True once the scenario's duration has been simulated.
     pub fn finished(&self) -> bool {
         self.data.control_step >= self.model.control_steps()
@@ -194,9 +199,7 @@ impl<'a> Simulation<'a> {
                 last_force_n: self.data.last_force_n[i],
             };
             let out = sanitize(self.data.controllers[i].step(&input));
-            if matches!(out.status, ControlStatus::Fallback(_)) {
-                self.data.metrics.observe_fallback(i);
-            }
+            self.data.metrics.observe_control(i, &out);
             self.data.commands[i] = out.command;
             self.data.last_force_n[i] = out.command.force_n;
             statuses.push(out.status);

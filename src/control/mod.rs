@@ -110,6 +110,8 @@ pub struct ControlOutput {
     pub slack_active: bool,
     /// Solver time, µs, when a solver ran.
     pub solve_us: Option<f64>,
+    /// True when a QP was attempted and its answer could not be used (counted as a QP failure).
+    pub qp_failed: bool,
 }
 
 /// A controller of one robot.
@@ -151,6 +153,7 @@ pub fn sanitize(output: ControlOutput) -> ControlOutput {
             status: ControlStatus::Fallback("non-finite command".to_string()),
             slack_active: output.slack_active,
             solve_us: output.solve_us,
+            qp_failed: output.qp_failed,
         }
     }
 }

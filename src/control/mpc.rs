@@ -262,6 +262,7 @@ impl MpcController {
         status: ControlStatus,
         slack_active: bool,
         solve_us: Option<f64>,
+        qp_failed: bool,
     ) -> ControlOutput {
         let (fz, tz) = self.pd_terms(input);
         let mut force = planned;
@@ -282,6 +283,7 @@ impl MpcController {
             status,
             slack_active,
             solve_us,
+            qp_failed,
         })
     }
 
@@ -391,7 +393,14 @@ impl Controller for MpcController {
             self.last_outcome = None;
             self.info = None;
             let f = self.fallback_force(input, &last);
-            return self.finish(input, f, ControlStatus::Fallback(reason), false, None);
+            return self.finish(
+                input,
+                f,
+                ControlStatus::Fallback(reason),
+                false,
+                None,
+                false,
+            );
         }
         let robot = input.robot;
         let pred = Prediction::new(
@@ -512,7 +521,14 @@ impl Controller for MpcController {
         let Some(plan) = usable else {
             self.info = Some(info);
             let f = self.fallback_force(input, &last);
-            return self.finish(input, f, ControlStatus::Fallback(reason), false, solve_us);
+            return self.finish(
+                input,
+                f,
+                ControlStatus::Fallback(reason),
+                false,
+                solve_us,
+                true,
+            );
         };
 
         // τ plan; clamp away the solver's tolerance-sized bound violations.
@@ -553,7 +569,14 @@ impl Controller for MpcController {
         info.predicted_velocity_mps = vel;
         info.slack_mps = slack;
         self.info = Some(info);
-        self.finish(input, command, ControlStatus::Ok, slack_active, solve_us)
+        self.finish(
+            input,
+            command,
+            ControlStatus::Ok,
+            slack_active,
+            solve_us,
+            false,
+        )
     }
 
     fn last_qp(&self) -> Option<QpDump> {

@@ -49,6 +49,7 @@ impl Controller for PdController {
                     status: ControlStatus::Fallback("empty reference".to_string()),
                     slack_active: false,
                     solve_us: None,
+                    qp_failed: false,
                 }
             }
         };
@@ -73,6 +74,7 @@ impl Controller for PdController {
             status: ControlStatus::Ok,
             slack_active: false,
             solve_us: None,
+            qp_failed: false,
         }
     }
 }

@@ -94,6 +94,11 @@ fn deterministic_summary(dir: &Path) -> serde_json::Value {
     let o = v.as_object_mut().unwrap();
     o.remove("wall_time_s");
     o.remove("real_time_factor");
+    for r in o["robots"].as_array_mut().unwrap() {
+        let qp = r["qp"].as_object_mut().unwrap();
+        qp.remove("p50_us");
+        qp.remove("p99_us");
+    }
     v
 }
 
@@ -187,6 +192,7 @@ fn an_interrupted_run_leaves_a_readable_partial_summary_and_trajectory() {
         tmp.path(),
         shoal::run::RunOptions {
             interrupt: Some(flag),
+            dump_qp: Vec::new(),
             progress: Some(Box::new(move |done, _| {
                 if done == 10 {
                     setter.store(true, Ordering::SeqCst);
@@ -203,4 +209,116 @@ fn an_interrupted_run_leaves_a_readable_partial_summary_and_trajectory() {
     let csv = std::fs::read_to_string(tmp.path().join("trajectory.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 10 * 2);
     assert!(!tmp.path().join("trajectory.csv.partial").exists());
+}
+
+#[test]
+fn a_dumped_qp_resolves_to_the_same_solution_from_its_json_alone() {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+        SupportedConeT, ZeroConeT,
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    run_to(
+        tmp.path(),
+        "scenarios/paper/fig10_single_obstacle.toml",
+        &[
+            "--set",
+            "duration_s=7",
+            "--set",
+            "variants=[]",
+            "--dump-qp",
+            "robot-1:60",
+        ],
+    );
+    let text = std::fs::read_to_string(tmp.path().join("qp_robot-1_60.json")).unwrap();
+    let d: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(d["status"], "Solved");
+    // At t = 6 s the obstacle is within the threshold: the QP carries VO rows.
+    assert!(
+        d["n_vo"].as_u64().unwrap() >= 1,
+        "expected VO rows: {}",
+        d["n_vo"]
+    );
+    let csc = |m: &serde_json::Value| {
+        let v = |k: &str| m[k].as_array().unwrap().clone();
+        CscMatrix::new(
+            m["nrows"].as_u64().unwrap() as usize,
+            m["ncols"].as_u64().unwrap() as usize,
+            v("colptr")
+                .iter()
+                .map(|x| x.as_u64().unwrap() as usize)
+                .collect(),
+            v("rowval")
+                .iter()
+                .map(|x| x.as_u64().unwrap() as usize)
+                .collect(),
+            v("nzval").iter().map(|x| x.as_f64().unwrap()).collect(),
+        )
+    };
+    let floats = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let p = csc(&d["p"]);
+    // P is stored as its upper triangle.
+    for c in 0..p.n {
+        for k in p.colptr[c]..p.colptr[c + 1] {
+            assert!(p.rowval[k] <= c);
+        }
+    }
+    let a = csc(&d["a"]);
+    let (q, b) = (floats(&d["q"]), floats(&d["b"]));
+    let cones: Vec<SupportedConeT<f64>> = d["cones"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            let dim = c["dim"].as_u64().unwrap() as usize;
+            match c["kind"].as_str().unwrap() {
+                "zero" => ZeroConeT(dim),
+                "nonnegative" => NonnegativeConeT(dim),
+                other => panic!("unexpected cone {other}"),
+            }
+        })
+        .collect();
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .unwrap();
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
+    solver.solve();
+    assert!(matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ));
+    let x_dump = floats(&d["solution"]);
+    let x = &solver.solution.x;
+    assert_eq!(x.len(), x_dump.len());
+    // Same optimum (the dump was solved with a looser gap tolerance).
+    let obj = |x: &[f64]| {
+        let mut px = vec![0.0; x.len()];
+        for c in 0..p.n {
+            for k in p.colptr[c]..p.colptr[c + 1] {
+                let r = p.rowval[k];
+                px[r] += p.nzval[k] * x[c];
+                if r != c {
+                    px[c] += p.nzval[k] * x[r];
+                }
+            }
+        }
+        0.5 * x.iter().zip(&px).map(|(a, b)| a * b).sum::<f64>()
+            + q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+    };
+    let (f_dump, f_new) = (obj(&x_dump), obj(x));
+    assert!(
+        (f_dump - f_new).abs() <= 1e-4 * (1.0 + f_new.abs()),
+        "{f_dump} vs {f_new}"
+    );
+    for (u, v) in x.iter().zip(&x_dump) {
+        assert!((u - v).abs() < 1e-3, "{u} vs {v}");
+    }
 }

@@ -3,5 +3,6 @@
 mod cli;
 mod control;
 mod currents;
+mod paper;
 mod physics;
 mod scenario;

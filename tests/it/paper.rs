@@ -1,0 +1,97 @@
+//! Closed loop on the paper's scenarios with ground-truth sensing (SPEC §8).
+
+use std::path::Path;
+
+use shoal::run::{run_scenario, RunOptions, RunSummary};
+use shoal::scenario::{load_scenario, Scenario};
+
+fn load(file: &str) -> Scenario {
+    load_scenario(&Path::new(env!("CARGO_MANIFEST_DIR")).join(file), &[]).unwrap()
+}
+
+fn run(s: &Scenario) -> RunSummary {
+    let tmp = tempfile::tempdir().unwrap();
+    let summary = run_scenario(s, tmp.path(), RunOptions::default()).unwrap();
+    assert!(summary.complete, "{} did not complete", s.name);
+    summary
+}
+
+fn variant(s: &Scenario, name: &str) -> Scenario {
+    let v = s.variants.iter().find(|v| v.name == name).unwrap();
+    s.variant(v).unwrap()
+}
+
+fn assert_no_qp_trouble(s: &RunSummary) {
+    for r in &s.robots {
+        assert!(r.qp.solves > 0, "{}: {} solved no QP", s.scenario, r.id);
+        assert_eq!(r.qp.failures, 0, "{}: {} had QP failures", s.scenario, r.id);
+    }
+}
+
+#[test]
+fn fig10_moac_ampc_keeps_the_radius_sum_without_contact() {
+    let base = load("scenarios/paper/fig10_single_obstacle.toml");
+    for name in ["moac-ampc", "rs-ampc"] {
+        let s = run(&variant(&base, name));
+        assert_eq!(s.contacts, 0, "{name}");
+        let p = &s.pairs[0];
+        assert!(p.min_distance_m >= 0.40, "{name}: {}", p.min_distance_m);
+        assert_no_qp_trouble(&s);
+    }
+}
+
+#[test]
+fn fig12_formation_avoids_obstacles_and_each_other() {
+    let s = run(&load("scenarios/paper/fig12_formation.toml"));
+    assert_eq!(s.contacts, 0);
+    for p in &s.pairs {
+        assert!(
+            p.min_clearance_m >= 0.0,
+            "{} ~ {}: {}",
+            p.a,
+            p.b,
+            p.min_clearance_m
+        );
+    }
+    // The robot-robot pairs are all monitored.
+    assert_eq!(
+        s.pairs.iter().filter(|p| p.b.starts_with("robot")).count(),
+        3
+    );
+    assert_no_qp_trouble(&s);
+}
+
+#[test]
+fn fig07_ampc_tracks_y_better_than_mpc() {
+    let base = load("scenarios/paper/fig07_ampc_vs_mpc.toml");
+    let ampc = run(&variant(&base, "ampc"));
+    let mpc = run(&variant(&base, "mpc"));
+    let (a, m) = (
+        &ampc.robots[0].tracking_mse_m2,
+        &mpc.robots[0].tracking_mse_m2,
+    );
+    assert!(a.y < m.y, "AMPC Y MSE {} vs MPC {}", a.y, m.y);
+    assert_no_qp_trouble(&ampc);
+    assert_no_qp_trouble(&mpc);
+}
+
+#[test]
+fn pool_runs_keep_every_robot_obstacle_distance_above_045() {
+    for file in [
+        "scenarios/paper/fig14_pool_single.toml",
+        "scenarios/paper/fig17_pool_formation.toml",
+    ] {
+        let s = run(&load(file));
+        assert_eq!(s.contacts, 0, "{file}");
+        for p in s.pairs.iter().filter(|p| p.b.starts_with("obstacle")) {
+            assert!(
+                p.min_distance_m > 0.45,
+                "{file}: {} ~ {}: {}",
+                p.a,
+                p.b,
+                p.min_distance_m
+            );
+        }
+        assert_no_qp_trouble(&s);
+    }
+}
