@@ -38,6 +38,7 @@
 pub mod actuation;
 pub mod control;
 pub mod currents;
+pub mod frames;
 pub mod hydro;
 pub mod metrics;
 pub mod output;
