@@ -244,11 +244,11 @@ fn main() -> Result<()> {
            tightest the constraint allows. The VO threshold is read as a *clearance* (centre distance minus\n\
            both radii): Fig 11's 1.2 m threshold is below its 1.2 m radius sum, which only that reading\n\
            honours.\n\
-         - **Fig 10 unnecessary motion.** Our RS-AMPC draws a random admissible escape velocity only while the\n\
-           robot's velocity lies inside an active cone, and keeps it while it stays admissible; otherwise it\n\
-           uses the nearest boundary like MOAC. Here the horizon-wide VO rows keep the velocity out of the\n\
-           cone almost always, so the two variants move almost alike and the 9 % gap does not appear: a\n\
-           known gap of our RS-AMPC baseline (a baseline that draws at every active step would differ more).\n\
+         - **Fig 10 unnecessary motion.** While any cone is active our RS-AMPC steers to a random admissible\n\
+           escape velocity (drawn within 0.05 m/s of the current one, kept while it stays admissible). Random\n\
+           escapes wander much more than the paper's RS-AMPC did (it reports only 9 % more unnecessary\n\
+           motion than MOAC); the paper does not say how its draws were made, and the gap depends on the\n\
+           draw range and the seed.\n\
          - **Fig 11.** The paper gives only the offsets, radii and threshold; the centre path, depths and\n\
            obstacle tracks are ours (the scenario file says which).\n\
          - **Fig 12 / Table 2.** Obstacle speed 0.08 m/s instead of Table 2's \"(−0.80, 0.00)\" (SPEC §8): only\n\

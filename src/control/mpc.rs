@@ -306,11 +306,12 @@ impl MpcController {
             .iter()
             .map(|a| a.geometry.is_violated_by(&(v_now - a.velocity_mps), esc))
             .collect();
-        if !violated.iter().any(|v| *v) {
+        if active.is_empty() {
             self.rs_escape_mps = None;
-            return (active.iter().map(nearest).collect(), None);
+            return (Vec::new(), None);
         }
-        // Keep the drawn escape while it is still outside every active VO; else draw anew.
+        // While any cone is active, steer to a randomly drawn escape velocity outside every active
+        // VO (the paper's RS-AMPC); keep the draw while it stays outside them, else draw anew.
         let keep = self
             .rs_escape_mps
             .filter(|v| vo::outside_all(v, active, esc) && (v - v_now).norm() > 1e-9);
@@ -336,6 +337,7 @@ impl MpcController {
             normal: n,
             bound_mps: n.dot(&v_esc),
         }];
+        // Cones the robot is not inside keep their nearest-boundary rows, so it does not enter them.
         for (a, bad) in active.iter().zip(&violated) {
             if !bad {
                 planes.push(nearest(a));

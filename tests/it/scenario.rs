@@ -7,9 +7,11 @@ use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
     load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, CameraConfig,
-    CenterConfig, FormationConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override,
+    CenterConfig, CirculationConfig, ControllerConfig, CurrentsConfig, FormationConfig,
+    GaussMarkovConfig, GustsConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override,
     PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind, ReferenceConfig, ReferenceKind,
-    RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig, VariantConfig,
+    RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig, SteadyConfig,
+    VariantConfig, WakesConfig,
 };
 
 const MINIMAL: &str =
@@ -487,6 +489,13 @@ fn readme_documents_every_field_with_its_default() {
             "start_m = [0.0, 0.0, 0.0]\nspeed_mps = 0.1\n",
         ),
         section::<VariantConfig>("`[[variants]]`", "name = \"a\"\n"),
+        section::<CurrentsConfig>("`[currents]`", ""),
+        section::<SteadyConfig>("`[currents.steady]`", ""),
+        section::<GaussMarkovConfig>("`[currents.gauss_markov]`", ""),
+        section::<CirculationConfig>("`[currents.circulation]`", ""),
+        section::<WakesConfig>("`[currents.wakes]`", ""),
+        section::<GustsConfig>("`[currents.gusts]`", ""),
+        section::<ControllerConfig>("`[controller]`", ""),
         section::<SensingConfig>("`[sensing]`", ""),
         section::<CameraConfig>("`[sensing.camera]`", ""),
         section::<OutputsConfig>("`[outputs]`", ""),
