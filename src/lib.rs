@@ -36,6 +36,7 @@
 #![warn(missing_docs)]
 
 pub mod actuation;
+pub mod check;
 pub mod control;
 pub mod currents;
 pub mod hydro;

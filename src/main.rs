@@ -40,6 +40,10 @@ enum Command {
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<Override>,
     },
+    /// Run scenario files and hold them to their `[assert]` limits (for CI).
+    ///
+    /// Exit status: 0 every assertion holds, 1 one fails, 2 bad input.
+    Check(CheckArgs),
     /// Check scenario files without running them.
     Validate {
         /// Scenario files (TOML).
@@ -54,11 +58,39 @@ enum Command {
 /// Exit status for bad input (scenario files, overrides).
 const EXIT_BAD_INPUT: u8 = 2;
 
+/// Arguments of `shoal check`.
+#[derive(clap::Args)]
+struct CheckArgs {
+    /// Scenario files, or folders searched recursively for `*.toml` (sorted).
+    #[arg(required = true, value_name = "PATH")]
+    paths: Vec<PathBuf>,
+    /// Seeds to run every case with: N, A..B (B excluded), A..=B, or a comma list
+    /// (default: each scenario's own seed).
+    #[arg(long, value_name = "A..B")]
+    seeds: Option<String>,
+    /// Cases run in parallel (default: the number of CPUs).
+    #[arg(long, short)]
+    jobs: Option<usize>,
+    /// Write a JUnit XML report here.
+    #[arg(long, value_name = "FILE")]
+    junit: Option<PathBuf>,
+    /// Override a field of every scenario: path.to.field=value (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<Override>,
+    /// Folder for the repro of each failing case.
+    #[arg(long, value_name = "DIR", default_value = "check-repro")]
+    repro: PathBuf,
+    /// Keep every case's outputs in DIR/<case>/ (default: a temporary folder, removed after).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.quiet, cli.verbose);
     match cli.command {
         Command::Validate { files, set } => validate(&files, &set),
+        Command::Check(args) => check(args, cli.quiet),
         Command::Run {
             file,
             out,
@@ -139,6 +171,83 @@ fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
         ExitCode::from(EXIT_BAD_INPUT)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+fn check(args: CheckArgs, quiet: bool) -> ExitCode {
+    use shoal::check::{self, CheckOptions};
+    let bad = |e: &dyn std::fmt::Display| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_BAD_INPUT)
+    };
+    let seeds = match args.seeds.as_deref().map(check::parse_seeds).transpose() {
+        Ok(s) => s,
+        Err(e) => return bad(&format!("--seeds: {e}")),
+    };
+    let options = CheckOptions {
+        seeds,
+        jobs: args.jobs.unwrap_or_else(|| {
+            std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+        }),
+        overrides: args.set,
+        out_dir: args.out,
+    };
+    let cases = match check::scenario_files(&args.paths).and_then(|f| check::plan(&f, &options)) {
+        Ok(c) => c,
+        Err(e) => return bad(&e),
+    };
+    let bar = progress_bar(quiet, cases.len() as u64, "check");
+    if let Some(b) = &bar {
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} check [{bar:40}] {pos}/{len} cases ({eta}) {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+    }
+    let started = std::time::Instant::now();
+    let report = check::run_cases(&cases, &options, &|r| {
+        if let Some(b) = &bar {
+            if !r.passed() {
+                b.println(format!("FAIL {}", r.case.key));
+            }
+            b.inc(1);
+        }
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let report = match report {
+        Ok(r) => r,
+        Err(e) => return bad(&e),
+    };
+    if !quiet {
+        print!("{}", report.table());
+    }
+    if let Some(path) = &args.junit {
+        let xml = check::junit::junit_xml(&report);
+        if let Err(e) = shoal::output::write_atomic(path, xml.as_bytes()) {
+            return bad(&e);
+        }
+    }
+    match check::write_repros(&report, &args.repro) {
+        Ok(dirs) => {
+            if !quiet {
+                for d in dirs {
+                    println!(
+                        "repro: {}/ (replay.sh, violation.json, violation.png)",
+                        d.display()
+                    );
+                }
+            }
+        }
+        Err(e) => return bad(&e),
+    }
+    tracing::info!(wall_time_s = started.elapsed().as_secs_f64(), "check done");
+    if report.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
     }
 }
 

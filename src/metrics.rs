@@ -81,6 +81,16 @@ pub struct PairSummary {
     pub contacts: u64,
     /// Physics steps spent touching.
     pub contact_steps: u64,
+    /// Position of `a` at the minimum distance, m (null if not recorded).
+    pub a_at_min_m: Option<[f64; 3]>,
+    /// Position of `b` at the minimum distance, m (null if not recorded).
+    pub b_at_min_m: Option<[f64; 3]>,
+    /// Time of the first physical contact, s (null: none).
+    pub first_contact_s: Option<f64>,
+    /// Position of `a` at the first contact, m.
+    pub a_at_first_contact_m: Option<[f64; 3]>,
+    /// Position of `b` at the first contact, m.
+    pub b_at_first_contact_m: Option<[f64; 3]>,
 }
 
 #[derive(Debug, Clone)]
@@ -107,6 +117,10 @@ struct PairAcc {
     touching: bool,
     contacts: u64,
     contact_steps: u64,
+    /// Positions of a and b at the minimum distance.
+    at_min_m: Option<([f64; 3], [f64; 3])>,
+    /// Time and positions of a and b at the first contact.
+    first_contact: Option<(f64, Option<([f64; 3], [f64; 3])>)>,
 }
 
 /// Accumulates a run's metrics.
@@ -248,15 +262,33 @@ impl Metrics {
 
     /// A physics-step sample of pair `k`.
     pub fn observe_pair(&mut self, k: usize, t_s: f64, centre_distance_m: f64, touching: bool) {
+        self.observe_pair_at(k, t_s, centre_distance_m, touching, None);
+    }
+
+    /// A physics-step sample of pair `k` with the positions of its bodies (a, b), m, which are
+    /// kept at the minimum distance and at the first contact.
+    pub fn observe_pair_at(
+        &mut self,
+        k: usize,
+        t_s: f64,
+        centre_distance_m: f64,
+        touching: bool,
+        positions_m: Option<(&Vector3<f64>, &Vector3<f64>)>,
+    ) {
+        let arrays = positions_m.map(|(a, b)| ([a.x, a.y, a.z], [b.x, b.y, b.z]));
         if let Some(p) = self.pairs.get_mut(k) {
             if centre_distance_m < p.min_distance_m {
                 p.min_distance_m = centre_distance_m;
                 p.t_min_s = t_s;
+                p.at_min_m = arrays;
             }
             if touching {
                 p.contact_steps += 1;
                 if !p.touching {
                     p.contacts += 1;
+                }
+                if p.first_contact.is_none() {
+                    p.first_contact = Some((t_s, arrays));
                 }
             }
             p.touching = touching;
@@ -318,6 +350,11 @@ impl Metrics {
                 t_min_s: p.t_min_s,
                 contacts: p.contacts,
                 contact_steps: p.contact_steps,
+                a_at_min_m: p.at_min_m.map(|x| x.0),
+                b_at_min_m: p.at_min_m.map(|x| x.1),
+                first_contact_s: p.first_contact.map(|x| x.0),
+                a_at_first_contact_m: p.first_contact.and_then(|x| x.1).map(|x| x.0),
+                b_at_first_contact_m: p.first_contact.and_then(|x| x.1).map(|x| x.1),
             })
             .collect()
     }
@@ -348,6 +385,8 @@ impl PairAcc {
             touching: false,
             contacts: 0,
             contact_steps: 0,
+            at_min_m: None,
+            first_contact: None,
         }
     }
 }
@@ -422,5 +461,37 @@ mod tests {
         assert_eq!(p.t_min_s, 2.0);
         assert!((p.min_clearance_m - (0.29 - 0.6)).abs() < 1e-12);
         assert_eq!(m.total_contacts(), 2);
+        assert_eq!(p.first_contact_s, Some(1.0));
+        assert_eq!(p.a_at_min_m, None);
+    }
+
+    #[test]
+    fn positions_are_kept_at_the_minimum_and_the_first_contact() {
+        let text = r#"
+            name = "t"
+            duration_s = 1.0
+            [pool]
+            kind = "open"
+            [[robots]]
+            start_m = [0.0, 0.0, -0.3]
+            [[robots]]
+            start_m = [2.0, 0.0, -0.3]
+        "#;
+        let s: Scenario = toml::from_str(text).unwrap();
+        let mut m = Metrics::new(&s, vec![0.0; 2]);
+        let a = Vector3::new(0.0, 0.0, -0.3);
+        for (k, (x, touch)) in [(1.0, false), (0.3, true), (0.25, true), (0.6, false)]
+            .into_iter()
+            .enumerate()
+        {
+            let b = Vector3::new(x, 0.0, -0.3);
+            m.observe_pair_at(0, 0.1 * k as f64, x, touch, Some((&a, &b)));
+        }
+        let p = &m.pair_summaries()[0];
+        assert_eq!(p.first_contact_s, Some(0.1));
+        assert_eq!(p.b_at_first_contact_m, Some([0.3, 0.0, -0.3]));
+        assert_eq!(p.a_at_first_contact_m, Some([0.0, 0.0, -0.3]));
+        assert_eq!(p.b_at_min_m, Some([0.25, 0.0, -0.3]));
+        assert!((p.t_min_s - 0.2).abs() < 1e-12);
     }
 }

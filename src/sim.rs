@@ -279,10 +279,14 @@ impl<'a> Simulation<'a> {
         let t_after_s = d.world.time_s();
 
         // measure: (world, pairs, wrenches) => metrics
-        for i in 0..n {
-            let p = d.world.robot_state(i).position_m;
+        let robot_positions: Vec<Vector3<f64>> =
+            (0..n).map(|i| d.world.robot_state(i).position_m).collect();
+        let obstacle_positions: Vec<Vector3<f64>> = (0..d.world.obstacle_count())
+            .map(|j| d.world.obstacle_state(j).position_m)
+            .collect();
+        for (i, p) in robot_positions.iter().enumerate() {
             d.metrics
-                .observe_physics(i, dt_s, &p, &wrenches[i].0, saturated[i]);
+                .observe_physics(i, dt_s, p, &wrenches[i].0, saturated[i]);
         }
         for s in &pairs {
             let label = match s.kind {
@@ -293,9 +297,14 @@ impl<'a> Simulation<'a> {
                 PairKind::RobotRobot => PairKindLabel::RobotRobot,
                 PairKind::RobotObstacle => PairKindLabel::RobotObstacle,
             };
+            let b_position = match label {
+                PairKindLabel::RobotRobot => robot_positions.get(s.b),
+                PairKindLabel::RobotObstacle => obstacle_positions.get(s.b),
+            };
+            let positions = robot_positions.get(s.a).zip(b_position);
             if let Some(k) = d.metrics.pair_index(label, s.a, s.b) {
                 d.metrics
-                    .observe_pair(k, t_after_s, s.centre_distance_m, s.touching);
+                    .observe_pair_at(k, t_after_s, s.centre_distance_m, s.touching, positions);
             }
         }
     }

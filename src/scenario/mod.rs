@@ -5,12 +5,14 @@
 //! [`load_scenario_str`], which parse, apply `--set` overrides, and validate; a [`Scenario`]
 //! that exists has passed validation.
 
+mod assert_cfg;
 mod camera_cfg;
 mod controller_cfg;
 mod currents_cfg;
 mod load;
 mod validate;
 
+pub use assert_cfg::{AssertConfig, AssertOverride};
 pub use camera_cfg::CameraConfig;
 pub use controller_cfg::{ControllerConfig, ControllerKind};
 pub use currents_cfg::{
@@ -70,6 +72,9 @@ pub struct Scenario {
     /// Named variants, each the base scenario with field overrides; `shoal run` runs them all.
     #[serde(default)]
     pub variants: Vec<VariantConfig>,
+    /// Limits `shoal check` holds the run to (`shoal run` ignores them).
+    #[serde(default)]
+    pub assert: AssertConfig,
 }
 
 /// A named variant: the base scenario with `set` applied (keys are `--set` paths).

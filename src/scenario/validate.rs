@@ -89,6 +89,7 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
     check_variants(scenario, &mut issues);
     scenario.currents.validate(&mut issues);
     scenario.controller.validate(&mut issues);
+    scenario.assert.validate(&scenario.variants, &mut issues);
 
     // A non-finite value is reported once: drop what other checks said about it or its container.
     let related = |a: &str, b: &str| {

@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
-    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, CameraConfig,
-    CenterConfig, FormationConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override,
-    PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind, ReferenceConfig, ReferenceKind,
-    RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig, VariantConfig,
+    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, AssertConfig,
+    AssertOverride, CameraConfig, CenterConfig, FormationConfig, IssueOrigin, ObstacleConfig,
+    OutputsConfig, Override, PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind,
+    ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue,
+    SensingConfig, VariantConfig,
 };
 
 const MINIMAL: &str =
@@ -490,6 +491,8 @@ fn readme_documents_every_field_with_its_default() {
         section::<SensingConfig>("`[sensing]`", ""),
         section::<CameraConfig>("`[sensing.camera]`", ""),
         section::<OutputsConfig>("`[outputs]`", ""),
+        section::<AssertConfig>("`[assert]`", ""),
+        section::<AssertOverride>("`[assert.variants.<name>]`", ""),
     ];
     for heading in ["`[currents]`", "`[controller]`"] {
         assert!(

@@ -1,0 +1,615 @@
+//! `shoal check`: run scenario files as CI assertions.
+//!
+//! Every scenario × variant × seed is one *case*. Cases are planned first (every file loaded and
+//! validated, every variant built: a bad file stops the check before anything runs), run in
+//! parallel on a rayon pool, and reported in plan order, so the table, the JUnit XML and the
+//! repro folders do not depend on the number of jobs (only wall-clock times do). Each case's run
+//! is held to its scenario's `[assert]` limits (see [`assertions::evaluate`]); each failing case
+//! gets a repro folder: the resolved scenario, `violation.json`, `replay.sh` and a picture of
+//! the moment of the first violation.
+
+pub mod assertions;
+pub mod junit;
+pub mod picture;
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::output;
+use crate::run::{run_scenario, RunOptions, RunSummary};
+use crate::scenario::{load_scenario, resolved_toml, AssertConfig, Override, Scenario};
+use assertions::{evaluate, AssertionResult, Outcome, Worst};
+
+/// Why a check could not be carried out.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckError {
+    /// A path, a scenario file, an override or a seed range is wrong (exit status 2); the
+    /// message holds every located problem, one per line.
+    #[error("{0}")]
+    BadInput(String),
+    /// A report or repro file could not be written.
+    #[error("cannot write {}: {message}", path.display())]
+    Write {
+        /// The file or folder.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The worker pool could not be started.
+    #[error("cannot start {jobs} worker threads: {message}")]
+    Pool {
+        /// Threads asked for.
+        jobs: usize,
+        /// Why not.
+        message: String,
+    },
+}
+
+/// Options of a check.
+#[derive(Debug, Clone)]
+pub struct CheckOptions {
+    /// Seeds each case runs with (None: each scenario's own seed).
+    pub seeds: Option<Vec<u64>>,
+    /// Worker threads (at least 1).
+    pub jobs: usize,
+    /// `--set` overrides applied to every scenario file before its variants.
+    pub overrides: Vec<Override>,
+    /// Keep each case's outputs in `out_dir/<case>/` (None: a temporary folder, removed after).
+    pub out_dir: Option<PathBuf>,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        Self {
+            seeds: None,
+            jobs: 1,
+            overrides: Vec::new(),
+            out_dir: None,
+        }
+    }
+}
+
+/// One scenario × variant × seed.
+#[derive(Debug, Clone)]
+pub struct Case {
+    /// Unique name, used as its folder name: `<scenario>[-<variant>]-seed<N>`.
+    pub key: String,
+    /// The scenario file.
+    pub file: PathBuf,
+    /// The file's scenario name (without the variant).
+    pub scenario_name: String,
+    /// The variant, if the scenario has variants.
+    pub variant: Option<String>,
+    /// Seed of the run.
+    pub seed: u64,
+    /// The scenario run: overrides, variant and seed applied.
+    pub scenario: Scenario,
+    /// The limits that hold for it (per-variant overrides applied).
+    pub limits: AssertConfig,
+}
+
+impl Case {
+    /// The JUnit test-case name: `seed 3` or `<variant> seed 3`.
+    pub fn title(&self) -> String {
+        match &self.variant {
+            Some(v) => format!("{v} seed {}", self.seed),
+            None => format!("seed {}", self.seed),
+        }
+    }
+
+    /// The scenario written to the repro: the one run, its limits resolved for its variant.
+    pub fn resolved_scenario(&self) -> Scenario {
+        let mut s = self.scenario.clone();
+        s.assert = self.limits.clone();
+        s
+    }
+}
+
+/// The outcome of one case.
+#[derive(Debug, Clone)]
+pub struct CaseResult {
+    /// The case.
+    pub case: Case,
+    /// Its run's summary (none if the run could not be carried out).
+    pub summary: Option<RunSummary>,
+    /// Each assertion, in `[assert]` order.
+    pub assertions: Vec<AssertionResult>,
+    /// Why the run could not be carried out.
+    pub error: Option<String>,
+    /// Wall-clock time of the case, s (not deterministic).
+    pub wall_time_s: f64,
+}
+
+impl CaseResult {
+    /// True when the run was carried out and no assertion failed (skips pass).
+    pub fn passed(&self) -> bool {
+        self.error.is_none() && self.assertions.iter().all(|a| a.outcome != Outcome::Fail)
+    }
+
+    /// The first violation: the earliest failing assertion with a time, else the first failing.
+    pub fn first_violation(&self) -> Option<&AssertionResult> {
+        let failing = || {
+            self.assertions
+                .iter()
+                .filter(|a| a.outcome == Outcome::Fail)
+        };
+        failing()
+            .filter_map(|a| a.worst.as_ref().and_then(|w| w.t_s).map(|t| (t, a)))
+            .reduce(|x, y| if y.0 < x.0 { y } else { x })
+            .map(|(_, a)| a)
+            .or_else(|| failing().next())
+    }
+}
+
+/// Every case's result, in plan order.
+#[derive(Debug, Clone)]
+pub struct CheckReport {
+    /// One per case.
+    pub results: Vec<CaseResult>,
+}
+
+impl CheckReport {
+    /// True when every case passed.
+    pub fn passed(&self) -> bool {
+        self.results.iter().all(CaseResult::passed)
+    }
+
+    /// Failing cases (errors included).
+    pub fn failed(&self) -> impl Iterator<Item = &CaseResult> {
+        self.results.iter().filter(|r| !r.passed())
+    }
+
+    /// The results as a plain-text table, one row per assertion, then a count line. No times:
+    /// the text is the same for any number of jobs.
+    pub fn table(&self) -> String {
+        let mut rows: Vec<[String; 6]> = vec![[
+            "CASE".into(),
+            "ASSERTION".into(),
+            "RESULT".into(),
+            "VALUE".into(),
+            "LIMIT".into(),
+            "WHERE".into(),
+        ]];
+        for r in &self.results {
+            if let Some(e) = &r.error {
+                rows.push([
+                    r.case.key.clone(),
+                    "run".into(),
+                    "ERROR".into(),
+                    "-".into(),
+                    "-".into(),
+                    e.replace('\n', " "),
+                ]);
+                continue;
+            }
+            if r.assertions.is_empty() {
+                rows.push([
+                    r.case.key.clone(),
+                    "(none)".into(),
+                    "pass".into(),
+                    "-".into(),
+                    "-".into(),
+                    "no [assert] limits".into(),
+                ]);
+            }
+            for a in &r.assertions {
+                let mut place = a.worst.as_ref().map(Worst::short).unwrap_or_default();
+                if let Some(n) = &a.note {
+                    if !place.is_empty() {
+                        place.push_str("; ");
+                    }
+                    place.push_str(n);
+                }
+                rows.push([
+                    r.case.key.clone(),
+                    a.metric.clone(),
+                    a.outcome.label().into(),
+                    a.value_text(),
+                    a.limit_text(),
+                    place,
+                ]);
+            }
+        }
+        let mut widths = [0usize; 6];
+        for row in &rows {
+            for (w, cell) in widths.iter_mut().zip(row) {
+                *w = (*w).max(cell.chars().count());
+            }
+        }
+        let mut out = String::new();
+        for row in &rows {
+            let mut line = String::new();
+            for (k, cell) in row.iter().enumerate() {
+                if k + 1 == row.len() {
+                    line.push_str(cell);
+                } else {
+                    let pad = widths[k] - cell.chars().count();
+                    line.push_str(cell);
+                    line.push_str(&" ".repeat(pad + 2));
+                }
+            }
+            out.push_str(line.trim_end());
+            out.push('\n');
+        }
+        let failed = self.failed().count();
+        out.push_str(&format!(
+            "{} cases: {} passed, {} failed\n",
+            self.results.len(),
+            self.results.len() - failed,
+            failed
+        ));
+        out
+    }
+}
+
+/// The scenario files named by `paths`: a file as is, a folder's `*.toml` files recursively,
+/// sorted by path within each folder.
+pub fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, CheckError> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), CheckError> {
+        let read = std::fs::read_dir(dir).map_err(|e| {
+            CheckError::BadInput(format!("{}: cannot read the folder: {e}", dir.display()))
+        })?;
+        let mut entries: Vec<PathBuf> = read.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        entries.sort();
+        for p in entries {
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p.extension().is_some_and(|e| e == "toml") {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            walk(p, &mut out)?;
+        } else if p.is_file() {
+            out.push(p.clone());
+        } else {
+            return Err(CheckError::BadInput(format!(
+                "{}: no such file or folder",
+                p.display()
+            )));
+        }
+    }
+    if out.is_empty() {
+        return Err(CheckError::BadInput(
+            "no scenario files (*.toml) found".to_string(),
+        ));
+    }
+    Ok(out)
+}
+
+/// Parse `--seeds`: `N`, `A..B` (B excluded), `A..=B`, or a comma list of those.
+pub fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
+    // TOML integers are i64: a seed must fit to be written into a scenario file.
+    const MAX_SEED: u64 = i64::MAX as u64;
+    let number = |s: &str| -> Result<u64, String> {
+        let v: u64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{s}` is not a seed (a whole number ≥ 0)"))?;
+        if v > MAX_SEED {
+            return Err(format!("seed {v} is above {MAX_SEED}"));
+        }
+        Ok(v)
+    };
+    let mut seeds = Vec::new();
+    for part in text.split(',') {
+        let part = part.trim();
+        if let Some((a, b)) = part.split_once("..") {
+            let (b, inclusive) = match b.strip_prefix('=') {
+                Some(b) => (b, true),
+                None => (b, false),
+            };
+            let (a, b) = (number(a)?, number(b)?);
+            let end = if inclusive { b.saturating_add(1) } else { b };
+            if end <= a {
+                return Err(format!("`{part}` is an empty range"));
+            }
+            seeds.extend(a..end);
+        } else {
+            seeds.push(number(part)?);
+        }
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    seeds.retain(|s| seen.insert(*s));
+    Ok(seeds)
+}
+
+/// Load, validate and expand every scenario file into cases, in file, variant, seed order.
+/// Every problem of every file is reported at once.
+pub fn plan(files: &[PathBuf], options: &CheckOptions) -> Result<Vec<Case>, CheckError> {
+    let mut problems: Vec<String> = Vec::new();
+    let mut cases: Vec<Case> = Vec::new();
+    for file in files {
+        match plan_file(file, options) {
+            Ok(c) => cases.extend(c),
+            Err(e) => problems.push(e),
+        }
+    }
+    let mut keys = std::collections::BTreeMap::new();
+    for c in &cases {
+        if let Some(other) = keys.insert(c.key.clone(), c.file.clone()) {
+            problems.push(format!(
+                "{}: case `{}` is also a case of {}: scenario names must be unique in a check",
+                c.file.display(),
+                c.key,
+                other.display()
+            ));
+        }
+    }
+    if problems.is_empty() {
+        Ok(cases)
+    } else {
+        Err(CheckError::BadInput(problems.join("\n")))
+    }
+}
+
+fn plan_file(file: &Path, options: &CheckOptions) -> Result<Vec<Case>, String> {
+    let base = load_scenario(file, &options.overrides).map_err(|e| e.to_string())?;
+    let seeds = options.seeds.clone().unwrap_or_else(|| vec![base.seed]);
+    let mut out = Vec::new();
+    let mut problems = Vec::new();
+    for &seed in &seeds {
+        let mut seeded = base.clone();
+        seeded.seed = seed;
+        if base.variants.is_empty() {
+            out.push(Case {
+                key: format!("{}-seed{seed}", base.name),
+                file: file.to_path_buf(),
+                scenario_name: base.name.clone(),
+                variant: None,
+                seed,
+                limits: seeded.assert.resolve(None),
+                scenario: seeded,
+            });
+            continue;
+        }
+        for v in &base.variants {
+            match seeded.variant(v) {
+                Ok(s) => out.push(Case {
+                    key: format!("{}-seed{seed}", s.name),
+                    file: file.to_path_buf(),
+                    scenario_name: base.name.clone(),
+                    variant: Some(v.name.clone()),
+                    seed,
+                    limits: s.assert.resolve(Some(&v.name)),
+                    scenario: s,
+                }),
+                // The same problem for every seed: report it once.
+                Err(e) if seed == seeds[0] => {
+                    problems.push(format!("{}: variant `{}`: {e}", file.display(), v.name))
+                }
+                Err(_) => {}
+            }
+        }
+    }
+    if problems.is_empty() {
+        Ok(out)
+    } else {
+        Err(problems.join("\n"))
+    }
+}
+
+/// A fresh temporary folder for one check's outputs.
+fn temp_root() -> PathBuf {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    std::env::temp_dir().join(format!("shoal-check-{}-{n}-{nanos}", std::process::id()))
+}
+
+/// Run one case into `dir` and hold it to its limits.
+pub fn run_case(case: &Case, dir: &Path) -> CaseResult {
+    let started = Instant::now();
+    let (summary, assertions, error) =
+        match run_scenario(&case.scenario, dir, RunOptions::default()) {
+            Ok(summary) => {
+                let a = evaluate(&case.limits, &summary, case.scenario.duration_s);
+                (Some(summary), a, None)
+            }
+            Err(e) => (None, Vec::new(), Some(e.to_string())),
+        };
+    CaseResult {
+        case: case.clone(),
+        summary,
+        assertions,
+        error,
+        wall_time_s: started.elapsed().as_secs_f64(),
+    }
+}
+
+/// Run every case on `options.jobs` threads; `on_done` is called as each case ends (in any
+/// order); the report is in plan order.
+pub fn run_cases(
+    cases: &[Case],
+    options: &CheckOptions,
+    on_done: &(dyn Fn(&CaseResult) + Sync),
+) -> Result<CheckReport, CheckError> {
+    let jobs = options.jobs.max(1);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| CheckError::Pool {
+            jobs,
+            message: e.to_string(),
+        })?;
+    let (root, temporary) = match &options.out_dir {
+        Some(d) => (d.clone(), false),
+        None => (temp_root(), true),
+    };
+    let results: Vec<CaseResult> = pool.install(|| {
+        cases
+            .par_iter()
+            .map(|case| {
+                let r = run_case(case, &root.join(&case.key));
+                on_done(&r);
+                r
+            })
+            .collect()
+    });
+    if temporary {
+        // Best effort: a leftover temporary folder is harmless.
+        let _ = std::fs::remove_dir_all(&root);
+    }
+    Ok(CheckReport { results })
+}
+
+/// `violation.json` of a repro folder.
+#[derive(Debug, Clone, Serialize)]
+pub struct Violation {
+    /// The case.
+    pub case: String,
+    /// Its scenario file, as given to the check.
+    pub scenario_file: String,
+    /// The file's scenario name.
+    pub scenario: String,
+    /// The variant, if any.
+    pub variant: Option<String>,
+    /// Seed of the run.
+    pub seed: u64,
+    /// The first violation's metric (`collision_free`, `min_clearance_m`, …).
+    pub metric: String,
+    /// Its one-line description.
+    pub message: String,
+    /// Its time, s (null for a whole-run metric).
+    pub t_s: Option<f64>,
+    /// The pair (or robot) and the positions of both bodies at `t_s`.
+    pub worst: Option<Worst>,
+    /// The command that replays the run, run in the repro folder.
+    pub replay: String,
+    /// Every failing assertion.
+    pub failures: Vec<AssertionResult>,
+}
+
+fn write_err(path: &Path) -> impl Fn(String) -> CheckError + '_ {
+    move |message| CheckError::Write {
+        path: path.to_path_buf(),
+        message,
+    }
+}
+
+/// The shell line that replays a case from inside its repro folder.
+pub fn replay_command(case: &Case) -> String {
+    format!("shoal run scenario.toml --seed {} --out replay", case.seed)
+}
+
+/// Write `repro_dir/<case>/` for every failing case (plan order): `scenario.toml` (resolved,
+/// its seed and limits in it), `violation.json`, `replay.sh` and `violation.png` (the moment of
+/// the first violation). Returns the folders written.
+pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBuf>, CheckError> {
+    let mut written = Vec::new();
+    for r in report.failed() {
+        let dir = repro_dir.join(&r.case.key);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
+        }
+        output::create_dir(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
+        let scenario = r.case.resolved_scenario();
+        let toml_path = dir.join("scenario.toml");
+        let text = resolved_toml(&scenario).map_err(|e| write_err(&toml_path)(e.to_string()))?;
+        output::write_atomic(&toml_path, text.as_bytes())
+            .map_err(|e| write_err(&toml_path)(e.to_string()))?;
+
+        let first = r.first_violation();
+        let violation = Violation {
+            case: r.case.key.clone(),
+            scenario_file: r.case.file.display().to_string(),
+            scenario: r.case.scenario_name.clone(),
+            variant: r.case.variant.clone(),
+            seed: r.case.seed,
+            metric: first.map_or_else(|| "run".to_string(), |a| a.metric.clone()),
+            message: first.map_or_else(|| r.error.clone().unwrap_or_default(), |a| a.message()),
+            t_s: first.and_then(|a| a.worst.as_ref()).and_then(|w| w.t_s),
+            worst: first.and_then(|a| a.worst.clone()),
+            replay: replay_command(&r.case),
+            failures: r
+                .assertions
+                .iter()
+                .filter(|a| a.outcome == Outcome::Fail)
+                .cloned()
+                .collect(),
+        };
+        let json_path = dir.join("violation.json");
+        output::write_json(&json_path, &violation)
+            .map_err(|e| write_err(&json_path)(e.to_string()))?;
+
+        let script = format!(
+            "#!/bin/sh\n\
+             # Replays the failing case {key} of `shoal check` ({file}):\n\
+             # {message}\n\
+             # Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
+             cd \"$(dirname \"$0\")\" || exit 2\n\
+             exec \"${{SHOAL:-shoal}}\" run scenario.toml --seed {seed} --out replay \"$@\"\n",
+            key = r.case.key,
+            file = r.case.file.display(),
+            message = violation.message.replace('\n', " "),
+            seed = r.case.seed,
+        );
+        let script_path = dir.join("replay.sh");
+        output::write_atomic(&script_path, script.as_bytes())
+            .map_err(|e| write_err(&script_path)(e.to_string()))?;
+        make_executable(&script_path).map_err(|e| write_err(&script_path)(e.to_string()))?;
+
+        let highlight = violation.worst.as_ref().map(|w| picture::Highlight {
+            a: w.a.clone(),
+            b: w.b.clone(),
+            a_position_m: w.a_position_m,
+            b_position_m: w.b_position_m,
+        });
+        let png = dir.join("violation.png");
+        picture::draw_moment(&scenario, violation.t_s, highlight.as_ref(), &png)
+            .map_err(|e| write_err(&png)(e.to_string()))?;
+        written.push(dir);
+    }
+    Ok(written)
+}
+
+#[cfg(unix)]
+fn make_executable(path: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut p = std::fs::metadata(path)?.permissions();
+    p.set_mode(0o755);
+    std::fs::set_permissions(path, p)
+}
+
+#[cfg(not(unix))]
+fn make_executable(_path: &Path) -> std::io::Result<()> {
+    Ok(())
+}
+
+/// Plan and run a whole check (no repro, no JUnit: see [`write_repros`], [`junit::junit_xml`]).
+pub fn check(
+    paths: &[PathBuf],
+    options: &CheckOptions,
+    on_done: &(dyn Fn(&CaseResult) + Sync),
+) -> Result<CheckReport, CheckError> {
+    let files = scenario_files(paths)?;
+    let cases = plan(&files, options)?;
+    run_cases(&cases, options, on_done)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_parse_as_ranges_and_lists() {
+        assert_eq!(parse_seeds("3").unwrap(), vec![3]);
+        assert_eq!(parse_seeds("1..4").unwrap(), vec![1, 2, 3]);
+        assert_eq!(parse_seeds("1..=4").unwrap(), vec![1, 2, 3, 4]);
+        assert_eq!(parse_seeds("5, 0..2, 5").unwrap(), vec![5, 0, 1]);
+        assert!(parse_seeds("4..4").is_err());
+        assert!(parse_seeds("a..3").is_err());
+        assert!(parse_seeds("-1").is_err());
+        assert!(parse_seeds("9223372036854775808").is_err());
+    }
+}

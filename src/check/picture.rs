@@ -1,0 +1,268 @@
+//! A top-down picture of one moment of a run (the repro of a failing check): the pool outline,
+//! every body at that time with its avoidance radius (ring) and collider (disc), the trails so
+//! far, and the pair in violation in red. No text is drawn (no fonts needed); a 1 m scale bar
+//! sits in the lower left corner.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+use plotters::prelude::*;
+
+use crate::scenario::{PoolKind, Scenario};
+use crate::sim::Simulation;
+use crate::world::WorldError;
+
+/// Longest side of the picture, px.
+const MAX_SIDE_PX: f64 = 900.0;
+/// Blank border around the drawn area, px.
+const BORDER_PX: f64 = 24.0;
+/// Margin around the bodies in open water, m.
+const OPEN_MARGIN_M: f64 = 0.5;
+
+const ROBOT_COLOURS: [RGBColor; 7] = [
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+const OBSTACLE_COLOUR: RGBColor = RGBColor(90, 90, 90);
+const VIOLATION_COLOUR: RGBColor = RGBColor(214, 39, 40);
+const WATER_COLOUR: RGBColor = RGBColor(225, 240, 250);
+const WALL_COLOUR: RGBColor = RGBColor(20, 40, 80);
+
+/// Why the picture could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PictureError {
+    /// The scenario's world could not be built for the replay.
+    #[error("cannot replay the run: {0}")]
+    World(#[from] WorldError),
+    /// Drawing or encoding the PNG failed.
+    #[error("cannot draw {path}: {message}")]
+    Draw {
+        /// The PNG.
+        path: String,
+        /// What the backend said.
+        message: String,
+    },
+}
+
+/// The bodies to mark as the violation, by id, with their exact positions at that time, m.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Highlight {
+    /// First body id (a robot).
+    pub a: String,
+    /// Second body id, for a pair.
+    pub b: Option<String>,
+    /// Exact position of `a`, m (else interpolated from the replay).
+    pub a_position_m: Option<[f64; 3]>,
+    /// Exact position of `b`, m.
+    pub b_position_m: Option<[f64; 3]>,
+}
+
+/// One body's trail (control-step samples up to the moment) and its position at the moment.
+struct Body {
+    trail_m: Vec<Vector3<f64>>,
+    now_m: Vector3<f64>,
+    avoidance_radius_m: f64,
+    collider_radius_m: f64,
+    colour: RGBColor,
+    highlighted: bool,
+}
+
+/// Replay `scenario` up to `t_s` (None: its end) and draw that moment into the PNG at `path`.
+pub fn draw_moment(
+    scenario: &Scenario,
+    t_s: Option<f64>,
+    highlight: Option<&Highlight>,
+    path: &Path,
+) -> Result<(), PictureError> {
+    let t_s = t_s.unwrap_or(scenario.duration_s);
+    let bodies = replay(scenario, t_s, highlight)?;
+    draw(scenario, &bodies, path).map_err(|message| PictureError::Draw {
+        path: path.display().to_string(),
+        message,
+    })
+}
+
+/// Control-step states up to `t_s`, and every body at `t_s` (interpolated between control steps,
+/// exact for the highlighted pair).
+fn replay(
+    scenario: &Scenario,
+    t_s: f64,
+    highlight: Option<&Highlight>,
+) -> Result<Vec<Body>, WorldError> {
+    let n = scenario.robots.len();
+    let m = scenario.obstacles.len();
+    let mut times = Vec::new();
+    let mut samples: Vec<Vec<Vector3<f64>>> = vec![Vec::new(); n + m];
+    let mut sim = Simulation::new(scenario)?;
+    // Step until a record starts after t (or the run ends): the records bracket t.
+    while !sim.finished() {
+        let r = sim.step();
+        times.push(r.t_s);
+        for (i, s) in r.robots.iter().enumerate() {
+            samples[i].push(s.position_m);
+        }
+        for (j, s) in r.obstacles.iter().enumerate() {
+            samples[n + j].push(s.position_m);
+        }
+        if r.t_s > t_s {
+            break;
+        }
+    }
+    let ids: Vec<String> = (0..n)
+        .map(|i| scenario.robot_id(i))
+        .chain((0..m).map(|j| scenario.obstacle_id(j)))
+        .collect();
+    let mut bodies = Vec::with_capacity(n + m);
+    for (k, s) in samples.into_iter().enumerate() {
+        let before = times.iter().take_while(|t| **t <= t_s).count();
+        let mut now = match (before, s.get(before)) {
+            (0, _) => s.first().copied().unwrap_or_else(Vector3::zeros),
+            (b, Some(next)) => {
+                let (t0, t1) = (times[b - 1], times[b]);
+                let w = if t1 > t0 { (t_s - t0) / (t1 - t0) } else { 0.0 };
+                s[b - 1] + (next - s[b - 1]) * w
+            }
+            (b, None) => s[b - 1],
+        };
+        let id = &ids[k];
+        let mut highlighted = false;
+        if let Some(h) = highlight {
+            if &h.a == id {
+                highlighted = true;
+                now = h.a_position_m.map_or(now, Vector3::from);
+            } else if h.b.as_ref() == Some(id) {
+                highlighted = true;
+                now = h.b_position_m.map_or(now, Vector3::from);
+            }
+        }
+        let mut trail: Vec<Vector3<f64>> = s.into_iter().take(before.max(1)).collect();
+        trail.push(now);
+        let (avoidance_radius_m, collider_radius_m, colour) = if k < n {
+            let p = &scenario.robots[k].plant;
+            (
+                p.avoidance_radius_m,
+                p.collision_radius_m,
+                ROBOT_COLOURS[k % ROBOT_COLOURS.len()],
+            )
+        } else {
+            let o = &scenario.obstacles[k - n];
+            (o.avoidance_radius(), o.radius_m, OBSTACLE_COLOUR)
+        };
+        bodies.push(Body {
+            trail_m: trail,
+            now_m: now,
+            avoidance_radius_m,
+            collider_radius_m,
+            colour,
+            highlighted,
+        });
+    }
+    Ok(bodies)
+}
+
+/// World rectangle to draw: the pool, or the bodies and trails with a margin.
+fn extent(scenario: &Scenario, bodies: &[Body]) -> (f64, f64, f64, f64) {
+    if scenario.pool.kind == PoolKind::Pool {
+        return (0.0, 0.0, scenario.pool.length_m, scenario.pool.width_m);
+    }
+    let mut lo = (f64::INFINITY, f64::INFINITY);
+    let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for b in bodies {
+        let r = b.avoidance_radius_m.max(b.collider_radius_m);
+        for p in b.trail_m.iter().chain(std::iter::once(&b.now_m)) {
+            lo = (lo.0.min(p.x - r), lo.1.min(p.y - r));
+            hi = (hi.0.max(p.x + r), hi.1.max(p.y + r));
+        }
+    }
+    if !(lo.0.is_finite() && lo.1.is_finite() && hi.0.is_finite() && hi.1.is_finite()) {
+        return (-1.0, -1.0, 1.0, 1.0);
+    }
+    (
+        lo.0 - OPEN_MARGIN_M,
+        lo.1 - OPEN_MARGIN_M,
+        hi.0 + OPEN_MARGIN_M,
+        hi.1 + OPEN_MARGIN_M,
+    )
+}
+
+fn draw(scenario: &Scenario, bodies: &[Body], path: &Path) -> Result<(), String> {
+    let (x0, y0, x1, y1) = extent(scenario, bodies);
+    let (dx, dy) = ((x1 - x0).max(1e-3), (y1 - y0).max(1e-3));
+    let scale = (MAX_SIDE_PX - 2.0 * BORDER_PX) / dx.max(dy);
+    let w = (dx * scale + 2.0 * BORDER_PX).round() as u32;
+    let h = (dy * scale + 2.0 * BORDER_PX).round() as u32;
+    // World (x, y) to pixels, y up.
+    let px = |p: &Vector3<f64>| -> (i32, i32) {
+        (
+            (BORDER_PX + (p.x - x0) * scale).round() as i32,
+            (h as f64 - BORDER_PX - (p.y - y0) * scale).round() as i32,
+        )
+    };
+    let radius_px = |r: f64| ((r * scale).round() as i32).max(1);
+
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    let e = |e: DrawingAreaErrorKind<_>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let corner_lo = px(&Vector3::new(x0, y0, 0.0));
+    let corner_hi = px(&Vector3::new(x1, y1, 0.0));
+    root.draw(&Rectangle::new(
+        [corner_lo, corner_hi],
+        WATER_COLOUR.filled(),
+    ))
+    .map_err(e)?;
+    if scenario.pool.kind == PoolKind::Pool {
+        root.draw(&Rectangle::new(
+            [corner_lo, corner_hi],
+            WALL_COLOUR.stroke_width(3),
+        ))
+        .map_err(e)?;
+    }
+    for b in bodies {
+        let points: Vec<(i32, i32)> = b.trail_m.iter().map(&px).collect();
+        root.draw(&PathElement::new(points, b.colour.stroke_width(2)))
+            .map_err(e)?;
+    }
+    for b in bodies {
+        let c = px(&b.now_m);
+        root.draw(&Circle::new(
+            c,
+            radius_px(b.collider_radius_m),
+            b.colour.mix(0.6).filled(),
+        ))
+        .map_err(e)?;
+        let ring = if b.highlighted {
+            VIOLATION_COLOUR.stroke_width(3)
+        } else {
+            b.colour.stroke_width(2)
+        };
+        root.draw(&Circle::new(c, radius_px(b.avoidance_radius_m), ring))
+            .map_err(e)?;
+    }
+    // The violation: a line between the two bodies' centres.
+    let marked: Vec<(i32, i32)> = bodies
+        .iter()
+        .filter(|b| b.highlighted)
+        .map(|b| px(&b.now_m))
+        .collect();
+    if marked.len() == 2 {
+        root.draw(&PathElement::new(marked, VIOLATION_COLOUR.stroke_width(2)))
+            .map_err(e)?;
+    }
+    // Scale bar: 1 m, with end ticks.
+    let (bx, by) = (BORDER_PX as i32, h as i32 - (BORDER_PX as i32) / 2);
+    let len = (scale.round() as i32).max(1);
+    let bar = BLACK.stroke_width(2);
+    root.draw(&PathElement::new(vec![(bx, by), (bx + len, by)], bar))
+        .map_err(e)?;
+    for x in [bx, bx + len] {
+        root.draw(&PathElement::new(vec![(x, by - 4), (x, by + 4)], bar))
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
