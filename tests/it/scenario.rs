@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
-    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, CameraConfig,
-    CenterConfig, CirculationConfig, ControllerConfig, CurrentsConfig, FormationConfig,
-    GaussMarkovConfig, GustsConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override,
-    PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind, ReferenceConfig, ReferenceKind,
-    RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig, SteadyConfig,
-    VariantConfig, WakesConfig,
+    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, AssertConfig,
+    AssertOverride, CameraConfig, CenterConfig, CirculationConfig, ControllerConfig, CurrentsConfig,
+    FormationConfig, GaussMarkovConfig, GustsConfig, IssueOrigin, ObstacleConfig, OutputsConfig,
+    Override, PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind, ReferenceConfig,
+    ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig,
+    SteadyConfig, VariantConfig, WakesConfig,
 };
 
 const MINIMAL: &str =
@@ -499,6 +499,8 @@ fn readme_documents_every_field_with_its_default() {
         section::<SensingConfig>("`[sensing]`", ""),
         section::<CameraConfig>("`[sensing.camera]`", ""),
         section::<OutputsConfig>("`[outputs]`", ""),
+        section::<AssertConfig>("`[assert]`", ""),
+        section::<AssertOverride>("`[assert.variants.<name>]`", ""),
     ];
     for heading in ["`[currents]`", "`[controller]`"] {
         assert!(
