@@ -196,15 +196,16 @@ fn check(args: CheckArgs, quiet: bool) -> ExitCode {
         Ok(c) => c,
         Err(e) => return bad(&e),
     };
-    let bar = progress_bar(quiet, cases.len() as u64, "check");
-    if let Some(b) = &bar {
+    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let b = indicatif::ProgressBar::new(cases.len() as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
-                "{spinner} check [{bar:40}] {pos}/{len} cases ({eta}) {msg}",
+                "{spinner} check [{bar:40}] {pos}/{len} cases ({eta})",
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-    }
+        b
+    });
     let started = std::time::Instant::now();
     let report = check::run_cases(&cases, &options, &|r| {
         if let Some(b) = &bar {

@@ -106,6 +106,9 @@ struct RobotAcc {
     fallbacks: u64,
 }
 
+/// Positions of a pair's bodies (a, b), m.
+type PairPositions = ([f64; 3], [f64; 3]);
+
 #[derive(Debug, Clone)]
 struct PairAcc {
     a: usize,
@@ -118,9 +121,9 @@ struct PairAcc {
     contacts: u64,
     contact_steps: u64,
     /// Positions of a and b at the minimum distance.
-    at_min_m: Option<([f64; 3], [f64; 3])>,
+    at_min_m: Option<PairPositions>,
     /// Time and positions of a and b at the first contact.
-    first_contact: Option<(f64, Option<([f64; 3], [f64; 3])>)>,
+    first_contact: Option<(f64, Option<PairPositions>)>,
 }
 
 /// Accumulates a run's metrics.

@@ -88,9 +88,9 @@ fn suite(x: &mut String, cases: &[CaseResult]) {
         escape(&file)
     );
     for r in cases {
-        let _ = write!(
+        let _ = writeln!(
             x,
-            "    <testcase name=\"{}\" classname=\"{}\" file=\"{}\" time=\"{}\">\n",
+            "    <testcase name=\"{}\" classname=\"{}\" file=\"{}\" time=\"{}\">",
             escape(&r.case.title()),
             escape(&r.case.scenario_name),
             escape(&file),
