@@ -40,6 +40,7 @@ pub mod control;
 pub mod currents;
 pub mod frames;
 pub mod hydro;
+pub mod mcap_log;
 pub mod metrics;
 pub mod output;
 pub mod planning;
