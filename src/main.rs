@@ -42,6 +42,9 @@ enum Command {
         /// Write the QP of robot ROBOT (id or 0-based index) at control step STEP as JSON (repeatable).
         #[arg(long = "dump-qp", value_name = "ROBOT:STEP")]
         dump_qp: Vec<shoal::run::QpDumpRequest>,
+        /// After the run, also write run.mcap (ROS 2 / Foxglove log) into the output folder.
+        #[arg(long)]
+        mcap: bool,
     },
     /// Check scenario files without running them.
     Validate {
@@ -68,6 +71,7 @@ fn main() -> ExitCode {
             seed,
             set,
             dump_qp,
+            mcap,
         } => {
             let scenario = match load(&file, seed, &set) {
                 Ok(s) => s,
@@ -90,7 +94,7 @@ fn main() -> ExitCode {
                 );
                 return ExitCode::from(EXIT_BAD_INPUT);
             }
-            match run(&scenario, out, cli.quiet, &dump_qp) {
+            match run(&scenario, out, cli.quiet, &dump_qp, mcap) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -195,6 +199,7 @@ fn run(
     out: Option<PathBuf>,
     quiet: bool,
     dump_qp: &[shoal::run::QpDumpRequest],
+    mcap: bool,
 ) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
     let interrupt = Arc::new(AtomicBool::new(false));
@@ -218,6 +223,19 @@ fn run(
         for b in bars {
             b.finish_and_clear();
         }
+        if mcap {
+            // One log per variant folder (those holding a trajectory).
+            let mut dirs: Vec<PathBuf> = std::fs::read_dir(&out_dir)
+                .into_iter()
+                .flatten()
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.join("trajectory.csv").is_file())
+                .collect();
+            dirs.sort();
+            for d in dirs {
+                write_mcap_or_warn(&d, quiet);
+            }
+        }
         if !quiet {
             print_variants(&combined, &out_dir);
         }
@@ -237,6 +255,9 @@ fn run(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    if mcap {
+        write_mcap_or_warn(&out_dir, quiet);
+    }
     if !quiet {
         print_summary(&summary, &out_dir);
     }
@@ -245,6 +266,18 @@ fn run(
     } else {
         ExitCode::FAILURE
     })
+}
+
+/// Write `dir/run.mcap`; a failure is only a warning (the run's outputs stay as they are).
+fn write_mcap_or_warn(dir: &std::path::Path, quiet: bool) {
+    match shoal::mcap_log::write_mcap(dir) {
+        Ok(path) => {
+            if !quiet {
+                println!("  mcap log: {}", path.display());
+            }
+        }
+        Err(e) => eprintln!("warning: run.mcap not written: {e}"),
+    }
 }
 
 /// The variants side by side: one column per variant, one row per key metric.

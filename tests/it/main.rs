@@ -3,6 +3,7 @@
 mod cli;
 mod control;
 mod currents;
+mod mcap;
 mod paper;
 mod physics;
 mod scenario;
