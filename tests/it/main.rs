@@ -4,6 +4,7 @@ mod check;
 mod cli;
 mod control;
 mod currents;
+mod mcap;
 mod paper;
 mod physics;
 mod scenario;
