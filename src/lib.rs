@@ -43,6 +43,7 @@ pub mod hydro;
 pub mod metrics;
 pub mod output;
 pub mod planning;
+pub mod plot;
 pub mod run;
 pub mod scenario;
 pub mod sensing;

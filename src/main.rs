@@ -42,6 +42,14 @@ enum Command {
         /// Write the QP of robot ROBOT (id or 0-based index) at control step STEP as JSON (repeatable).
         #[arg(long = "dump-qp", value_name = "ROBOT:STEP")]
         dump_qp: Vec<shoal::run::QpDumpRequest>,
+        /// Do not write plots/, run.gif and report.html after the run.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Plot a run's output folder: plots/ (PNG, SVG), run.gif and report.html.
+    Plot {
+        /// The run's output folder (holds summary.json).
+        dir: PathBuf,
     },
     /// Check scenario files without running them.
     Validate {
@@ -62,12 +70,29 @@ fn main() -> ExitCode {
     init_logging(cli.quiet, cli.verbose);
     match cli.command {
         Command::Validate { files, set } => validate(&files, &set),
+        Command::Plot { dir } => match shoal::plot::plot_run(&dir) {
+            Ok(files) => {
+                if !cli.quiet {
+                    println!(
+                        "wrote {} plot files; report in {}",
+                        files.len(),
+                        dir.join("report.html").display()
+                    );
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: cannot plot {}: {e}", dir.display());
+                ExitCode::FAILURE
+            }
+        },
         Command::Run {
             file,
             out,
             seed,
             set,
             dump_qp,
+            no_plots,
         } => {
             let scenario = match load(&file, seed, &set) {
                 Ok(s) => s,
@@ -90,7 +115,7 @@ fn main() -> ExitCode {
                 );
                 return ExitCode::from(EXIT_BAD_INPUT);
             }
-            match run(&scenario, out, cli.quiet, &dump_qp) {
+            match run(&scenario, out, cli.quiet, &dump_qp, !no_plots) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -195,6 +220,7 @@ fn run(
     out: Option<PathBuf>,
     quiet: bool,
     dump_qp: &[shoal::run::QpDumpRequest],
+    plots: bool,
 ) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
     let interrupt = Arc::new(AtomicBool::new(false));
@@ -221,6 +247,9 @@ fn run(
         if !quiet {
             print_variants(&combined, &out_dir);
         }
+        if plots {
+            make_plots(&out_dir, quiet);
+        }
         return Ok(if combined.complete {
             ExitCode::SUCCESS
         } else {
@@ -240,11 +269,23 @@ fn run(
     if !quiet {
         print_summary(&summary, &out_dir);
     }
+    if plots {
+        make_plots(&out_dir, quiet);
+    }
     Ok(if summary.complete {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
     })
+}
+
+/// Plot a finished run; a failure is only a warning (the run's outputs stay).
+fn make_plots(out_dir: &std::path::Path, quiet: bool) {
+    match shoal::plot::plot_run(out_dir) {
+        Ok(_) if !quiet => println!("  report in {}", out_dir.join("report.html").display()),
+        Ok(_) => {}
+        Err(e) => eprintln!("warning: plots not written: {e}"),
+    }
 }
 
 /// The variants side by side: one column per variant, one row per key metric.

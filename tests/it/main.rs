@@ -5,4 +5,5 @@ mod control;
 mod currents;
 mod paper;
 mod physics;
+mod plot;
 mod scenario;

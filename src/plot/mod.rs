@@ -1,0 +1,268 @@
+//! Figures of a finished run (SPEC §8): reads an output folder (`scenario.toml`,
+//! `trajectory.csv`, `summary.json`) and writes `plots/` (PNG + SVG at fixed sizes), `run.gif`
+//! and a self-contained `report.html`.
+//!
+//! Text is drawn with the DejaVu Sans font shipped in `assets/fonts/` (loaded from bytes, so no
+//! system font or fontconfig is needed).
+
+mod anim;
+mod data;
+mod figures;
+mod report;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+pub use data::{RunData, Sample, Track};
+
+/// The font every figure uses (DejaVu Sans, Bitstream Vera licence: assets/fonts/LICENSE-DejaVu.txt).
+static FONT_TTF: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Font family name the figures ask plotters for.
+pub(crate) const FONT: &str = "sans-serif";
+
+/// Why the plots of a run could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// An input file is not what a shoal run writes.
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// `scenario.toml` does not load.
+    #[error("{path}: {source}")]
+    Scenario {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: Box<crate::scenario::ScenarioError>,
+    },
+    /// Drawing or encoding failed.
+    #[error("drawing {what}: {message}")]
+    Draw {
+        /// The figure.
+        what: String,
+        /// Why.
+        message: String,
+    },
+    /// The font shipped with shoal could not be registered.
+    #[error("cannot load the embedded font")]
+    Font,
+}
+
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> PlotError + '_ {
+    move |source| PlotError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Register the embedded font once (plotters keeps a process-wide font table).
+fn ensure_font() -> Result<(), PlotError> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, FONT_TTF).is_ok()
+            && plotters::style::register_font(FONT, FontStyle::Bold, FONT_TTF).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(PlotError::Font)
+    }
+}
+
+/// A figure drawn onto any plotters backend (so PNG and SVG come from the same code).
+pub(crate) trait Figure {
+    /// File stem under `plots/`.
+    fn name(&self) -> String;
+    /// Caption for the report.
+    fn caption(&self) -> String;
+    /// Size in pixels.
+    fn size_px(&self) -> (u32, u32);
+    /// Draw onto `root` (already cleared to white).
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+/// Map any displayable drawing error to a message.
+pub(crate) trait DrawCtx<T> {
+    /// The error as a string.
+    fn d(self) -> Result<T, String>;
+}
+
+impl<T, E: std::fmt::Display> DrawCtx<T> for Result<T, E> {
+    fn d(self) -> Result<T, String> {
+        self.map_err(|e| e.to_string())
+    }
+}
+
+/// One written figure, for the report.
+#[derive(Debug, Clone)]
+pub(crate) struct Written {
+    pub caption: String,
+    pub png: PathBuf,
+    pub svg: PathBuf,
+}
+
+/// Render `fig` into `plots_dir/<name>.png` and `.svg`; returns the RGB pixels too.
+pub(crate) fn render<F: Figure>(fig: &F, plots_dir: &Path) -> Result<Written, PlotError> {
+    let (w, h) = fig.size_px();
+    let name = fig.name();
+    let draw_err = |message: String| PlotError::Draw {
+        what: name.clone(),
+        message,
+    };
+    let mut buf = vec![255u8; (w as usize) * (h as usize) * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).d().map_err(draw_err)?;
+        fig.draw(&root).map_err(draw_err)?;
+        root.present().d().map_err(draw_err)?;
+    }
+    let png = plots_dir.join(format!("{name}.png"));
+    write_png(&png, &buf, (w, h))?;
+    let mut svg_text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg_text, (w, h)).into_drawing_area();
+        root.fill(&WHITE).d().map_err(draw_err)?;
+        fig.draw(&root).map_err(draw_err)?;
+        root.present().d().map_err(draw_err)?;
+    }
+    let svg = plots_dir.join(format!("{name}.svg"));
+    std::fs::write(&svg, svg_text).map_err(io_err(&svg))?;
+    Ok(Written {
+        caption: fig.caption(),
+        png,
+        svg,
+    })
+}
+
+fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<(), PlotError> {
+    let img = image::RgbImage::from_raw(w, h, rgb.to_vec()).ok_or_else(|| PlotError::Draw {
+        what: path.display().to_string(),
+        message: "pixel buffer of the wrong size".to_string(),
+    })?;
+    img.save_with_format(path, image::ImageFormat::Png)
+        .map_err(|e| PlotError::Draw {
+            what: path.display().to_string(),
+            message: e.to_string(),
+        })
+}
+
+/// Plot the run in `dir` (a shoal output folder): writes `dir/plots/*.{png,svg}`, `dir/run.gif`
+/// and `dir/report.html`, and returns every file written.
+///
+/// For a scenario with variants (`summary.json` with `variants`), each variant's subfolder gets
+/// its own plots and the top folder gets the overlays, the first variant's animation and a
+/// report covering all variants.
+pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    ensure_font()?;
+    let summary_path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
+    let summary: serde_json::Value = serde_json::from_str(&text).map_err(|e| PlotError::Parse {
+        path: summary_path.clone(),
+        message: e.to_string(),
+    })?;
+    if let Some(variants) = summary.get("variants").and_then(|v| v.as_array()) {
+        let names: Vec<String> = variants
+            .iter()
+            .filter_map(|v| v.get("name").and_then(|n| n.as_str()).map(str::to_string))
+            .collect();
+        return plot_variants(dir, &summary, &names);
+    }
+    let data = RunData::load(dir)?;
+    let (mut files, written) = plot_single(&data)?;
+    let gif = dir.join("run.gif");
+    anim::write_gif(&data, &gif)?;
+    files.push(gif.clone());
+    let html = dir.join("report.html");
+    report::write_single(&data, &written, &gif, &html)?;
+    files.push(html);
+    Ok(files)
+}
+
+/// The figures of one run (no animation, no report).
+fn plot_single(data: &RunData) -> Result<(Vec<PathBuf>, Vec<Written>), PlotError> {
+    let plots = data.dir.join("plots");
+    std::fs::create_dir_all(&plots).map_err(io_err(&plots))?;
+    let mut written = vec![render(&figures::TopDown { data }, &plots)?];
+    if data.pair_count() > 0 {
+        written.push(render(&figures::Distances { data }, &plots)?);
+    }
+    if data
+        .robots()
+        .any(|t| t.samples.iter().any(|s| s.force_n.is_some()))
+    {
+        written.push(render(&figures::Inputs { data }, &plots)?);
+        written.push(render(&figures::Increments { data }, &plots)?);
+    }
+    if data
+        .robots()
+        .any(|t| t.samples.iter().any(|s| s.reference_m.is_some()))
+    {
+        written.push(render(&figures::Tracking { data }, &plots)?);
+    }
+    written.push(render(&figures::CurrentArrows::new(data), &plots)?);
+    let files = written
+        .iter()
+        .flat_map(|w| [w.png.clone(), w.svg.clone()])
+        .collect();
+    Ok((files, written))
+}
+
+fn plot_variants(
+    dir: &Path,
+    summary: &serde_json::Value,
+    names: &[String],
+) -> Result<Vec<PathBuf>, PlotError> {
+    let mut files = Vec::new();
+    let mut runs = Vec::new();
+    let mut per_variant = Vec::new();
+    for name in names {
+        let data = RunData::load(&dir.join(name))?;
+        let (f, written) = plot_single(&data)?;
+        files.extend(f);
+        let gif = data.dir.join("run.gif");
+        anim::write_gif(&data, &gif)?;
+        files.push(gif.clone());
+        let html = data.dir.join("report.html");
+        report::write_single(&data, &written, &gif, &html)?;
+        files.push(html);
+        per_variant.push(written);
+        runs.push((name.clone(), data));
+    }
+    let plots = dir.join("plots");
+    std::fs::create_dir_all(&plots).map_err(io_err(&plots))?;
+    let mut overlays = Vec::new();
+    if !runs.is_empty() {
+        overlays.push(render(&figures::VariantsTopDown { runs: &runs }, &plots)?);
+        if runs.iter().any(|(_, d)| d.pair_count() > 0) {
+            overlays.push(render(&figures::VariantsDistances { runs: &runs }, &plots)?);
+        }
+        overlays.push(render(&figures::VariantsTracking { runs: &runs }, &plots)?);
+        overlays.push(render(&figures::VariantsInputs { runs: &runs }, &plots)?);
+    }
+    files.extend(overlays.iter().flat_map(|w| [w.png.clone(), w.svg.clone()]));
+    let gif = dir.join("run.gif");
+    if let Some((_, first)) = runs.first() {
+        anim::write_gif(first, &gif)?;
+        files.push(gif.clone());
+    }
+    let html = dir.join("report.html");
+    report::write_variants(summary, &runs, &overlays, &per_variant, &gif, &html)?;
+    files.push(html);
+    Ok(files)
+}

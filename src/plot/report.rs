@@ -1,0 +1,283 @@
+//! `report.html`: one self-contained page (images as base64 data URIs, no scripts).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use base64::Engine as _;
+use serde_json::Value;
+
+use super::data::RunData;
+use super::{io_err, PlotError, Written};
+
+const STYLE: &str = "body{font-family:sans-serif;max-width:1060px;margin:2em auto;color:#222}\
+h1{font-size:1.6em}h2{font-size:1.25em;border-bottom:1px solid #ccc;margin-top:1.6em}\
+table{border-collapse:collapse;margin:0.6em 0;font-size:0.9em}\
+td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eef}\
+td:first-child,th:first-child{text-align:left}figure{margin:1em 0}\
+figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:0.9em;color:#444}\
+.kv td{text-align:left}";
+
+/// HTML-escape text.
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn data_uri(path: &Path, mime: &str) -> Result<String, PlotError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    Ok(format!(
+        "data:{mime};base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(bytes)
+    ))
+}
+
+fn cell(v: Option<&Value>) -> String {
+    match v {
+        None | Some(Value::Null) => "–".to_string(),
+        Some(Value::Number(n)) => match (n.as_u64(), n.as_f64()) {
+            (Some(u), _) => u.to_string(),
+            (None, Some(f)) if f.abs() >= 1000.0 || f == 0.0 => format!("{f:.0}"),
+            (None, Some(f)) if f.abs() >= 1.0 => format!("{f:.3}"),
+            (None, Some(f)) => format!("{f:.4}"),
+            _ => n.to_string(),
+        },
+        Some(Value::String(s)) => esc(s),
+        Some(Value::Bool(b)) => b.to_string(),
+        Some(other) => esc(&other.to_string()),
+    }
+}
+
+fn get<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
+    path.split('.').try_fold(v, |v, k| v.get(k))
+}
+
+/// A table with one row per element of `rows` and the given (header, JSON path) columns.
+fn table(out: &mut String, rows: &[Value], cols: &[(&str, &str)], prefix: Option<&str>) {
+    out.push_str("<table><tr>");
+    if let Some(p) = prefix {
+        let _ = write!(out, "<th>{}</th>", esc(p));
+    }
+    for (h, _) in cols {
+        let _ = write!(out, "<th>{}</th>", esc(h));
+    }
+    out.push_str("</tr>");
+    for r in rows {
+        out.push_str("<tr>");
+        if prefix.is_some() {
+            let _ = write!(out, "<td>{}</td>", cell(r.get("__variant")));
+        }
+        for (_, path) in cols {
+            let _ = write!(out, "<td>{}</td>", cell(get(r, path)));
+        }
+        out.push_str("</tr>");
+    }
+    out.push_str("</table>");
+}
+
+const ROBOT_COLS: &[(&str, &str)] = &[
+    ("robot", "id"),
+    ("RMSE (m)", "tracking_rmse_m"),
+    ("MSE x (m²)", "tracking_mse_m2.x"),
+    ("MSE y (m²)", "tracking_mse_m2.y"),
+    ("MSE z (m²)", "tracking_mse_m2.z"),
+    ("path (m)", "path_length_m"),
+    ("ref. path (m)", "reference_length_m"),
+    ("excess", "path_excess_ratio"),
+    ("to goal (s)", "time_to_goal_s"),
+    ("effort (N s)", "control_effort_ns"),
+    ("max |τ| (N)", "max_abs_tau_n"),
+    ("max |Δτ| (N)", "max_abs_dtau_n"),
+    ("saturated", "saturated_steps"),
+    ("QP solves", "qp.solves"),
+    ("QP fails", "qp.failures"),
+    ("QP p50 (µs)", "qp.p50_us"),
+];
+
+const PAIR_COLS: &[(&str, &str)] = &[
+    ("a", "a"),
+    ("b", "b"),
+    ("kind", "kind"),
+    ("min distance (m)", "min_distance_m"),
+    ("min clearance (m)", "min_clearance_m"),
+    ("at (s)", "t_min_s"),
+    ("contacts", "contacts"),
+];
+
+const RUN_COLS: &[(&str, &str)] = &[
+    ("status", "status"),
+    ("sim time (s)", "sim_time_s"),
+    ("control steps", "control_steps"),
+    ("contacts", "contacts"),
+    ("wall contacts", "wall_contacts"),
+    ("min clearance (m)", "min_clearance_m"),
+    ("wall time (s)", "wall_time_s"),
+];
+
+fn scenario_block(out: &mut String, data: &RunData) {
+    let s = &data.scenario;
+    let pool = match s.pool.bounds() {
+        Some(b) => format!(
+            "pool {:.2} × {:.2} × {:.2} m",
+            b.length_m, b.width_m, b.depth_m
+        ),
+        None => "open water".to_string(),
+    };
+    let rows = [
+        ("name", esc(&s.name)),
+        ("description", esc(&s.description)),
+        ("seed", s.seed.to_string()),
+        ("duration", format!("{} s", s.duration_s)),
+        (
+            "steps",
+            format!(
+                "physics {} s, control {} s",
+                s.physics_dt_s, s.control_period_s
+            ),
+        ),
+        ("water", pool),
+        (
+            "bodies",
+            format!("{} robots, {} obstacles", s.robots.len(), s.obstacles.len()),
+        ),
+        ("controller", esc(&format!("{:?}", s.controller.kind))),
+        (
+            "formation",
+            if s.formation.is_some() {
+                "yes".to_string()
+            } else {
+                "no".to_string()
+            },
+        ),
+    ];
+    out.push_str("<table class=\"kv\">");
+    for (k, v) in rows {
+        let _ = write!(out, "<tr><th>{k}</th><td>{v}</td></tr>");
+    }
+    out.push_str("</table>");
+}
+
+fn figures(out: &mut String, written: &[Written]) -> Result<(), PlotError> {
+    for w in written {
+        let _ = write!(
+            out,
+            "<figure><img alt=\"{}\" src=\"{}\"><figcaption>{}</figcaption></figure>",
+            esc(&w.png.file_name().unwrap_or_default().to_string_lossy()),
+            data_uri(&w.png, "image/png")?,
+            esc(&w.caption)
+        );
+    }
+    Ok(())
+}
+
+fn animation(out: &mut String, gif: &Path) -> Result<(), PlotError> {
+    if gif.exists() {
+        let _ = write!(
+            out,
+            "<h2>Animation</h2><figure><img alt=\"run.gif\" src=\"{}\"><figcaption>Top view over \
+             time: bodies with their avoidance radii and trails.</figcaption></figure>",
+            data_uri(gif, "image/gif")?
+        );
+    }
+    Ok(())
+}
+
+fn page(title: &str, body: &str) -> String {
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\
+         <style>{STYLE}</style></head><body>{body}</body></html>\n",
+        esc(title)
+    )
+}
+
+fn arr(v: &Value, key: &str) -> Vec<Value> {
+    v.get(key)
+        .and_then(|a| a.as_array())
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// The report of one run.
+pub(crate) fn write_single(
+    data: &RunData,
+    written: &[Written],
+    gif: &Path,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let mut b = String::new();
+    let _ = write!(b, "<h1>shoal run: {}</h1>", esc(&data.scenario.name));
+    b.push_str("<h2>Scenario</h2>");
+    scenario_block(&mut b, data);
+    b.push_str("<h2>Run</h2>");
+    table(&mut b, std::slice::from_ref(&data.summary), RUN_COLS, None);
+    b.push_str("<h2>Robots</h2>");
+    table(&mut b, &arr(&data.summary, "robots"), ROBOT_COLS, None);
+    let pairs = arr(&data.summary, "pairs");
+    if !pairs.is_empty() {
+        b.push_str("<h2>Pairs</h2>");
+        table(&mut b, &pairs, PAIR_COLS, None);
+    }
+    b.push_str("<h2>Figures</h2>");
+    figures(&mut b, written)?;
+    animation(&mut b, gif)?;
+    std::fs::write(path, page(&data.scenario.name, &b)).map_err(io_err(path))
+}
+
+/// The report of a scenario with variants.
+pub(crate) fn write_variants(
+    summary: &Value,
+    runs: &[(String, RunData)],
+    overlays: &[Written],
+    per_variant: &[Vec<Written>],
+    gif: &Path,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let name = summary
+        .get("scenario")
+        .and_then(|s| s.as_str())
+        .unwrap_or("scenario");
+    let mut b = String::new();
+    let _ = write!(b, "<h1>shoal run: {} (variants)</h1>", esc(name));
+    if let Some((_, first)) = runs.first() {
+        b.push_str("<h2>Scenario</h2>");
+        scenario_block(&mut b, first);
+    }
+    let tag = |key: &str| -> Vec<Value> {
+        runs.iter()
+            .flat_map(|(vname, d)| {
+                let mut rows = if key.is_empty() {
+                    vec![d.summary.clone()]
+                } else {
+                    arr(&d.summary, key)
+                };
+                for r in &mut rows {
+                    if let Some(o) = r.as_object_mut() {
+                        o.insert("__variant".to_string(), Value::String(vname.clone()));
+                    }
+                }
+                rows
+            })
+            .collect()
+    };
+    b.push_str("<h2>Variants</h2>");
+    table(&mut b, &tag(""), RUN_COLS, Some("variant"));
+    b.push_str("<h2>Robots per variant</h2>");
+    table(&mut b, &tag("robots"), ROBOT_COLS, Some("variant"));
+    let pairs = tag("pairs");
+    if !pairs.is_empty() {
+        b.push_str("<h2>Pairs per variant</h2>");
+        table(&mut b, &pairs, PAIR_COLS, Some("variant"));
+    }
+    b.push_str("<h2>Variants overlaid</h2>");
+    figures(&mut b, overlays)?;
+    for ((vname, _), written) in runs.iter().zip(per_variant) {
+        let _ = write!(b, "<h2>Variant {}</h2>", esc(vname));
+        figures(&mut b, written)?;
+    }
+    if let Some((vname, _)) = runs.first() {
+        let _ = write!(b, "<p>Animation of variant {}.</p>", esc(vname));
+    }
+    animation(&mut b, gif)?;
+    std::fs::write(path, page(name, &b)).map_err(io_err(path))
+}
