@@ -447,7 +447,8 @@ pub(crate) fn panels<DB: DrawingBackend>(
                 }
             }
         }
-        if any_label {
+        // One legend, on the top panel: the lines are the same in every panel.
+        if any_label && k == 0 {
             chart
                 .configure_series_labels()
                 .position(SeriesLabelPosition::UpperRight)
@@ -697,11 +698,14 @@ impl Figure for Tracking<'_> {
 pub(crate) struct CurrentArrows<'a> {
     data: &'a RunData,
     /// (t_s, grid points with their plan velocity) per instant.
-    frames: Vec<(f64, Vec<((f64, f64), (f64, f64))>)>,
+    frames: Vec<(f64, Vec<GridArrow>)>,
     active: bool,
 }
 
 const GRID: usize = 14;
+
+/// A grid point in plan and the plan velocity of the water there.
+type GridArrow = ((f64, f64), (f64, f64));
 
 impl<'a> CurrentArrows<'a> {
     /// Re-simulate the field along the recorded run and sample it on a grid at 4 instants.
