@@ -1149,3 +1149,22 @@ fn variant_robot_panels<DB: DrawingBackend>(
         p,
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equal_aspect_gives_equal_metres_per_pixel() {
+        let (x0, x1, y0, y1) = equal_aspect((0.0, 3.3, 0.0, 2.2), 900.0, 640.0);
+        assert!(x0 <= 0.0 && x1 >= 3.3 && y0 <= 0.0 && y1 >= 2.2);
+        approx::assert_relative_eq!((x1 - x0) / 900.0, (y1 - y0) / 640.0, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn instants_span_the_run_without_repeats() {
+        assert_eq!(instants(10, 4), vec![0, 3, 6, 9]);
+        assert_eq!(instants(2, 4), vec![0, 1]);
+        assert!(instants(0, 4).is_empty());
+    }
+}

@@ -230,3 +230,53 @@ fn fig17_is_plotted_and_kept_for_viewing() {
         }
     }
 }
+
+#[test]
+fn cli_no_plots_then_plot_subcommand() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper/fig14_pool_single.toml");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
+        .args([
+            "run",
+            "--quiet",
+            "--no-plots",
+            "--set",
+            "duration_s=3",
+            "--out",
+        ])
+        .arg(&dir)
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("summary.json").exists());
+    assert!(
+        !dir.join("report.html").exists(),
+        "--no-plots still plotted"
+    );
+    assert!(!dir.join("plots").exists());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
+        .args(["plot"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    check_dir(&dir, &[], &[]);
+    // A folder that is not a run is an error, not a panic.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
+        .args(["plot"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot plot"));
+}
