@@ -900,6 +900,17 @@ fn variant_color(k: usize) -> RGBColor {
     ROBOT_COLORS[k % ROBOT_COLORS.len()]
 }
 
+/// The base scenario's name (a variant's scenario is named `<base>-<variant>`).
+fn base_name(runs: &[(String, RunData)]) -> String {
+    runs.first().map_or_else(String::new, |(v, d)| {
+        d.scenario
+            .name
+            .strip_suffix(&format!("-{v}"))
+            .unwrap_or(&d.scenario.name)
+            .to_string()
+    })
+}
+
 /// Overlay of the variants' plan views.
 pub(crate) struct VariantsTopDown<'a> {
     pub runs: &'a [(String, RunData)],
@@ -929,7 +940,7 @@ impl Figure for VariantsTopDown<'_> {
         let (x0, x1, y0, y1) = equal_aspect(e, f64::from(PLAN_W - 100), f64::from(PLAN_H - 120));
         let mut chart = ChartBuilder::on(root)
             .caption(
-                format!("{}: variants (top view)", first.scenario.name),
+                format!("{}: variants (top view)", base_name(self.runs)),
                 (FONT, 22),
             )
             .margin(15)
@@ -1053,7 +1064,7 @@ impl Figure for VariantsDistances<'_> {
         }
         panels(
             root,
-            &format!("{}: variants, pair distances", first.scenario.name),
+            &format!("{}: variants, pair distances", base_name(self.runs)),
             tr,
             p,
         )
@@ -1144,7 +1155,7 @@ fn variant_robot_panels<DB: DrawingBackend>(
         .collect();
     panels(
         root,
-        &format!("{}: variants, {what}", first.scenario.name),
+        &format!("{}: variants, {what}", base_name(runs)),
         tr,
         p,
     )
