@@ -45,6 +45,7 @@ pub mod mcap_log;
 pub mod metrics;
 pub mod output;
 pub mod planning;
+pub mod plot;
 pub mod run;
 pub mod scenario;
 pub mod sensing;

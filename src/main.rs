@@ -45,6 +45,14 @@ enum Command {
         /// After the run, also write run.mcap (ROS 2 / Foxglove log) into the output folder.
         #[arg(long)]
         mcap: bool,
+        /// Do not write plots/, run.gif and report.html after the run.
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Plot a run's output folder: plots/ (PNG, SVG), run.gif and report.html.
+    Plot {
+        /// The run's output folder (holds summary.json).
+        dir: PathBuf,
     },
     /// Run scenario files and hold them to their `[assert]` limits (for CI).
     ///
@@ -97,6 +105,22 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Validate { files, set } => validate(&files, &set),
         Command::Check(args) => check(args, cli.quiet),
+        Command::Plot { dir } => match shoal::plot::plot_run(&dir) {
+            Ok(files) => {
+                if !cli.quiet {
+                    println!(
+                        "wrote {} plot files; report in {}",
+                        files.len(),
+                        dir.join("report.html").display()
+                    );
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: cannot plot {}: {e}", dir.display());
+                ExitCode::FAILURE
+            }
+        },
         Command::Run {
             file,
             out,
@@ -104,6 +128,7 @@ fn main() -> ExitCode {
             set,
             dump_qp,
             mcap,
+            no_plots,
         } => {
             let scenario = match load(&file, seed, &set) {
                 Ok(s) => s,
@@ -126,7 +151,7 @@ fn main() -> ExitCode {
                 );
                 return ExitCode::from(EXIT_BAD_INPUT);
             }
-            match run(&scenario, out, cli.quiet, &dump_qp, mcap) {
+            match run(&scenario, out, cli.quiet, &dump_qp, mcap, !no_plots) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -310,6 +335,7 @@ fn run(
     quiet: bool,
     dump_qp: &[shoal::run::QpDumpRequest],
     mcap: bool,
+    plots: bool,
 ) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
     let interrupt = Arc::new(AtomicBool::new(false));
@@ -349,6 +375,9 @@ fn run(
         if !quiet {
             print_variants(&combined, &out_dir);
         }
+        if plots {
+            make_plots(&out_dir, quiet);
+        }
         return Ok(if combined.complete {
             ExitCode::SUCCESS
         } else {
@@ -371,6 +400,9 @@ fn run(
     if !quiet {
         print_summary(&summary, &out_dir);
     }
+    if plots {
+        make_plots(&out_dir, quiet);
+    }
     Ok(if summary.complete {
         ExitCode::SUCCESS
     } else {
@@ -387,6 +419,15 @@ fn write_mcap_or_warn(dir: &std::path::Path, quiet: bool) {
             }
         }
         Err(e) => eprintln!("warning: run.mcap not written: {e}"),
+    }
+}
+
+/// Plot a finished run; a failure is only a warning (the run's outputs stay).
+fn make_plots(out_dir: &std::path::Path, quiet: bool) {
+    match shoal::plot::plot_run(out_dir) {
+        Ok(_) if !quiet => println!("  report in {}", out_dir.join("report.html").display()),
+        Ok(_) => {}
+        Err(e) => eprintln!("warning: plots not written: {e}"),
     }
 }
 

@@ -7,4 +7,5 @@ mod currents;
 mod mcap;
 mod paper;
 mod physics;
+mod plot;
 mod scenario;
