@@ -7,11 +7,11 @@ use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
     load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, AssertConfig,
-    AssertOverride, CameraConfig, CenterConfig, CirculationConfig, ControllerConfig, CurrentsConfig,
-    FormationConfig, GaussMarkovConfig, GustsConfig, IssueOrigin, ObstacleConfig, OutputsConfig,
-    Override, PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind, ReferenceConfig,
-    ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig,
-    SteadyConfig, VariantConfig, WakesConfig,
+    AssertOverride, CameraConfig, CenterConfig, CirculationConfig, ControllerConfig,
+    CurrentsConfig, FormationConfig, GaussMarkovConfig, GustsConfig, IssueOrigin, ObstacleConfig,
+    OutputsConfig, Override, PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind,
+    ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue,
+    SensingConfig, SteadyConfig, VariantConfig, WakesConfig,
 };
 
 const MINIMAL: &str =
