@@ -7,9 +7,10 @@ use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
     load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, CameraConfig,
-    CenterConfig, FormationConfig, IssueOrigin, ObstacleConfig, OutputsConfig, Override,
-    PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind, ReferenceConfig, ReferenceKind,
-    RobotConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig, VariantConfig,
+    CenterConfig, FilterConfig, FormationConfig, IssueOrigin, NoiseConfig, ObstacleConfig,
+    OutputsConfig, Override, PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind,
+    ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue,
+    SensingConfig, TrackerConfig, VariantConfig,
 };
 
 const MINIMAL: &str =
@@ -489,6 +490,9 @@ fn readme_documents_every_field_with_its_default() {
         section::<VariantConfig>("`[[variants]]`", "name = \"a\"\n"),
         section::<SensingConfig>("`[sensing]`", ""),
         section::<CameraConfig>("`[sensing.camera]`", ""),
+        section::<NoiseConfig>("`[sensing.noise]`", ""),
+        section::<TrackerConfig>("`[sensing.tracker]`", ""),
+        section::<FilterConfig>("`[sensing.filter]`", ""),
         section::<OutputsConfig>("`[outputs]`", ""),
     ];
     for heading in ["`[currents]`", "`[controller]`"] {

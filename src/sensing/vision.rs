@@ -1,0 +1,797 @@
+//! The vision tracker (SPEC §7, the paper's §2.2): finds robots and obstacles in a top-down
+//! RGB frame and turns their pixels into world positions.
+//!
+//! Per frame and per appearance (each marker colour, and "dark" for obstacles):
+//!
+//! 1. **Where to look.** Windows around each body's predicted pixel (the filter's 3σ plus a
+//!    margin) — the full frame is never thresholded for bodies that are tracked. A body that is
+//!    lost is searched for by a coarse scan of the whole frame (every `acquire_stride_px`-th pixel),
+//!    whose blobs become windows. Overlapping windows are merged so no blob is cut in two.
+//! 2. **Threshold** each window to a binary image: marker pixels by hue (nearest palette hue,
+//!    within `hue_tolerance_deg`), saturation and value; obstacle pixels by a low value.
+//! 3. **Morphological cleaning:** opening (removes grout lines, noise, thin legs) then closing
+//!    (fills highlights), `imageproc::morphology`.
+//! 4. **Connected components** (`imageproc::region_labelling`, 8-connected): area, bounding box
+//!    and a sub-pixel centroid weighted by each pixel's soft membership.
+//! 5. **Checks:** the blob's area against the area the camera model expects at the body's depth,
+//!    and the normalised cross-correlation of its soft membership with a disc **template** of the
+//!    expected radius (`imageproc::template_matching`; templates are drawn once per radius).
+//! 6. **Association:** gated greedy nearest assignment of blobs to bodies by distance to the
+//!    prediction (tracked bodies first, then lost ones). When two bodies of one appearance share a
+//!    blob (a crossing), each is located by template matching around its own prediction.
+//! 7. **Pixel → world** through [`CameraModel::world_from_pixel`] on the plane of the body's
+//!    marker (robots: pressure depth + `marker_height_m`) or centre (obstacles).
+//!
+//! Outcomes are [`DetectionStatus`] values, never panics. Pixel (i, j) covers
+//! [i, i+1) × [j, j+1): its centre is at (i + ½, j + ½) in [`CameraModel`] pixel coordinates.
+//! Yaw is not measured from the image (the marker is a disc): robots' yaw comes from the IMU.
+
+use std::collections::BTreeMap;
+
+use image::{GrayImage, Luma, RgbImage};
+use imageproc::distance_transform::Norm;
+use imageproc::morphology::{close_mut, open_mut};
+use imageproc::region_labelling::{connected_components, Connectivity};
+use imageproc::template_matching::{match_template, MatchTemplateMethod};
+use nalgebra::{Vector2, Vector3};
+
+use super::CameraModel;
+use crate::scenario::TrackerConfig;
+
+/// What a body looks like from above.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Appearance {
+    /// A robot wearing palette colour `k`.
+    Marker(usize),
+    /// A dark obstacle.
+    Dark,
+}
+
+/// A body to look for in one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Target {
+    /// How it looks.
+    pub appearance: Appearance,
+    /// World z of the plane seen: the marker's for robots, the centre's for obstacles, m.
+    pub plane_z_m: f64,
+    /// Radius of the disc seen (marker or obstacle), m.
+    pub radius_m: f64,
+    /// Predicted plan position, m.
+    pub predicted_m: Vector2<f64>,
+    /// Search radius around the prediction, m.
+    pub search_radius_m: f64,
+    /// Search the whole frame (the body is lost).
+    pub lost: bool,
+}
+
+/// Why a blob near a body was not taken for it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RejectReason {
+    /// Its area is outside `area_ratio_range` of the expected area.
+    Area,
+    /// Its template score is below `min_template_score`.
+    Template,
+    /// Its pixel does not meet the body's plane.
+    OffPlane,
+}
+
+/// The outcome for one body in one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DetectionStatus {
+    /// Found.
+    Detected,
+    /// Nothing of its appearance in its search region.
+    Missed,
+    /// Something there, but not it.
+    Rejected(RejectReason),
+}
+
+/// What the tracker saw of one body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// Outcome.
+    pub status: DetectionStatus,
+    /// Sub-pixel image position (valid unless `Missed`), px.
+    pub pixel_px: Vector2<f64>,
+    /// World position on the body's plane (valid when `Detected`), m.
+    pub position_m: Vector3<f64>,
+    /// Blob area, px.
+    pub area_px: f64,
+    /// Normalised cross-correlation with the body's template.
+    pub template_score: f64,
+    /// Located inside a blob shared with another body.
+    pub merged: bool,
+}
+
+impl Detection {
+    fn missed() -> Self {
+        Self {
+            status: DetectionStatus::Missed,
+            pixel_px: Vector2::zeros(),
+            position_m: Vector3::zeros(),
+            area_px: 0.0,
+            template_score: 0.0,
+            merged: false,
+        }
+    }
+}
+
+/// A rectangle of pixels, exclusive ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Rect {
+    x0: u32,
+    y0: u32,
+    x1: u32,
+    y1: u32,
+}
+
+impl Rect {
+    fn around(c: Vector2<f64>, half: f64, w: u32, h: u32) -> Option<Rect> {
+        let x0 = (c.x - half).floor().clamp(0.0, w as f64) as u32;
+        let y0 = (c.y - half).floor().clamp(0.0, h as f64) as u32;
+        let x1 = (c.x + half).ceil().clamp(0.0, w as f64) as u32;
+        let y1 = (c.y + half).ceil().clamp(0.0, h as f64) as u32;
+        (x1 > x0 && y1 > y0).then_some(Rect { x0, y0, x1, y1 })
+    }
+    fn overlaps(&self, o: &Rect) -> bool {
+        self.x0 < o.x1 && o.x0 < self.x1 && self.y0 < o.y1 && o.y0 < self.y1
+    }
+    fn union(&self, o: &Rect) -> Rect {
+        Rect {
+            x0: self.x0.min(o.x0),
+            y0: self.y0.min(o.y0),
+            x1: self.x1.max(o.x1),
+            y1: self.y1.max(o.y1),
+        }
+    }
+    fn width(&self) -> u32 {
+        self.x1 - self.x0
+    }
+    fn height(&self) -> u32 {
+        self.y1 - self.y0
+    }
+}
+
+/// One connected component.
+#[derive(Debug, Clone, Copy)]
+struct Blob {
+    centroid_px: Vector2<f64>,
+    area_px: f64,
+}
+
+/// Per-target geometry in pixels.
+#[derive(Debug, Clone, Copy)]
+struct Projected {
+    predicted_px: Option<Vector2<f64>>,
+    radius_px: f64,
+    gate_px: f64,
+}
+
+/// The tracker, with its drawn templates.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    cfg: TrackerConfig,
+    palette_hue_deg: Vec<f64>,
+    /// Disc templates by radius in quarter pixels.
+    templates: BTreeMap<u32, GrayImage>,
+}
+
+/// Hue (deg, [0, 360)), saturation and value (0–1) of a pixel.
+fn hsv(p: [u8; 3]) -> (f64, f64, f64) {
+    let r = p[0] as f64 / 255.0;
+    let g = p[1] as f64 / 255.0;
+    let b = p[2] as f64 / 255.0;
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let d = max - min;
+    let s = if max > 0.0 { d / max } else { 0.0 };
+    let h = if d <= 0.0 {
+        0.0
+    } else if max == r {
+        60.0 * ((g - b) / d).rem_euclid(6.0)
+    } else if max == g {
+        60.0 * ((b - r) / d + 2.0)
+    } else {
+        60.0 * ((r - g) / d + 4.0)
+    };
+    (h, s, max)
+}
+
+fn hue_distance_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+impl Tracker {
+    /// A tracker for `config` (out-of-range values are clamped to usable ones).
+    pub fn new(config: &TrackerConfig) -> Self {
+        let mut cfg = config.clone();
+        cfg.hue_tolerance_deg = finite_or(cfg.hue_tolerance_deg, 20.0).clamp(1.0, 90.0);
+        cfg.acquire_stride_px = cfg.acquire_stride_px.max(1);
+        let [lo, hi] = cfg.area_ratio_range;
+        let lo = finite_or(lo, 0.3).max(0.0);
+        let hi = finite_or(hi, 2.5).max(lo);
+        cfg.area_ratio_range = [lo, hi];
+        cfg.search_margin_m = finite_or(cfg.search_margin_m, 0.1).max(0.0);
+        let palette_hue_deg = cfg.marker_palette_rgb.iter().map(|c| hsv(*c).0).collect();
+        Self {
+            cfg,
+            palette_hue_deg,
+            templates: BTreeMap::new(),
+        }
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &TrackerConfig {
+        &self.cfg
+    }
+
+    /// Draw the templates for discs of these radii (px) now rather than on first use.
+    pub fn prepare_templates(&mut self, radii_px: &[f64]) {
+        for r in radii_px {
+            self.template(*r);
+        }
+    }
+
+    fn template(&mut self, radius_px: f64) -> GrayImage {
+        let key = (radius_px.max(0.5) * 4.0).round() as u32;
+        self.templates
+            .entry(key)
+            .or_insert_with(|| disc_template(key as f64 / 4.0))
+            .clone()
+    }
+
+    /// Palette index of a marker pixel, if it is one.
+    fn marker_of(&self, p: [u8; 3]) -> Option<usize> {
+        let (h, s, v) = hsv(p);
+        if s < self.cfg.min_saturation || v < self.cfg.min_value {
+            return None;
+        }
+        let mut best: Option<(usize, f64)> = None;
+        for (k, hk) in self.palette_hue_deg.iter().enumerate() {
+            let d = hue_distance_deg(h, *hk);
+            if best.is_none_or(|(_, bd)| d < bd) {
+                best = Some((k, d));
+            }
+        }
+        best.filter(|(_, d)| *d <= self.cfg.hue_tolerance_deg)
+            .map(|(k, _)| k)
+    }
+
+    /// Membership of a pixel in `appearance`: binary (thresholds) and soft (0–1).
+    fn classify(&self, p: [u8; 3], appearance: Appearance) -> (bool, f64) {
+        match appearance {
+            Appearance::Dark => {
+                let v = p[0].max(p[1]).max(p[2]) as f64 / 255.0;
+                let dmax = self.cfg.dark_max_value;
+                let soft = ((1.5 * dmax - v) / (1.5 * dmax).max(1e-9)).clamp(0.0, 1.0);
+                (v <= dmax, soft)
+            }
+            Appearance::Marker(k) => {
+                let yes = self.marker_of(p) == Some(k);
+                let (h, s, v) = hsv(p);
+                let hk = self.palette_hue_deg.get(k).copied().unwrap_or(0.0);
+                let soft = if hue_distance_deg(h, hk) <= 1.5 * self.cfg.hue_tolerance_deg
+                    && v >= 0.5 * self.cfg.min_value
+                {
+                    let s0 = 0.5 * self.cfg.min_saturation;
+                    ((s - s0) / (1.0 - s0).max(1e-9)).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                (yes, soft)
+            }
+        }
+    }
+
+    /// Soft membership image of `rect`, 0–255.
+    fn soft_image(&self, image: &RgbImage, rect: &Rect, appearance: Appearance) -> GrayImage {
+        GrayImage::from_fn(rect.width(), rect.height(), |x, y| {
+            let p = image.get_pixel(rect.x0 + x, rect.y0 + y).0;
+            Luma([(self.classify(p, appearance).1 * 255.0).round() as u8])
+        })
+    }
+
+    /// Blobs of `appearance` in `rect`: threshold, open, close, components, weighted centroids.
+    fn blobs(&self, image: &RgbImage, rect: &Rect, appearance: Appearance) -> Vec<Blob> {
+        let (w, h) = (rect.width(), rect.height());
+        let mut soft = vec![0.0f64; (w * h) as usize];
+        let mut mask = GrayImage::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let p = image.get_pixel(rect.x0 + x, rect.y0 + y).0;
+                let (yes, s) = self.classify(p, appearance);
+                soft[(y * w + x) as usize] = s;
+                if yes {
+                    mask.put_pixel(x, y, Luma([255]));
+                }
+            }
+        }
+        let k = self.cfg.morphology_radius_px;
+        if k > 0 {
+            open_mut(&mut mask, Norm::LInf, k);
+            close_mut(&mut mask, Norm::LInf, k);
+        }
+        let labels = connected_components(&mask, Connectivity::Eight, Luma([0u8]));
+        // Σw, Σw·x, Σw·y, count per label.
+        let mut acc: BTreeMap<u32, [f64; 4]> = BTreeMap::new();
+        for (x, y, l) in labels.enumerate_pixels() {
+            let l = l[0];
+            if l == 0 {
+                continue;
+            }
+            // Pixels the closing added carry little soft weight: give every mask pixel some.
+            let wgt = soft[(y * w + x) as usize].max(0.05);
+            let a = acc.entry(l).or_insert([0.0; 4]);
+            a[0] += wgt;
+            a[1] += wgt * (rect.x0 + x) as f64 + 0.5 * wgt;
+            a[2] += wgt * (rect.y0 + y) as f64 + 0.5 * wgt;
+            a[3] += 1.0;
+        }
+        acc.values()
+            .map(|a| Blob {
+                centroid_px: Vector2::new(a[1] / a[0], a[2] / a[0]),
+                area_px: a[3],
+            })
+            .collect()
+    }
+
+    /// Best template match of a disc of `radius_px` near `centre_px` (within `reach_px`):
+    /// (score, sub-pixel centre), or `None` where the region does not fit in the image.
+    fn match_disc(
+        &mut self,
+        image: &RgbImage,
+        appearance: Appearance,
+        centre_px: Vector2<f64>,
+        radius_px: f64,
+        reach_px: f64,
+    ) -> Option<(f64, Vector2<f64>)> {
+        let tpl = self.template(radius_px);
+        let side = tpl.width() as f64;
+        let rect = Rect::around(
+            centre_px,
+            side / 2.0 + reach_px.max(1.0),
+            image.width(),
+            image.height(),
+        )?;
+        if rect.width() < tpl.width() + 2 || rect.height() < tpl.height() + 2 {
+            return None;
+        }
+        let soft = self.soft_image(image, &rect, appearance);
+        let scores = match_template(&soft, &tpl, MatchTemplateMethod::CrossCorrelationNormalized);
+        let (sw, sh) = scores.dimensions();
+        // The peak within reach of centre_px (top-left u ↔ centre u + side/2).
+        let mut best: Option<(f32, u32, u32)> = None;
+        for y in 0..sh {
+            for x in 0..sw {
+                let c = Vector2::new(
+                    rect.x0 as f64 + x as f64 + side / 2.0,
+                    rect.y0 as f64 + y as f64 + side / 2.0,
+                );
+                if (c - centre_px).norm() > reach_px.max(1.0) + 0.5 {
+                    continue;
+                }
+                let s = scores.get_pixel(x, y)[0];
+                if s.is_finite() && best.is_none_or(|(b, _, _)| s > b) {
+                    best = Some((s, x, y));
+                }
+            }
+        }
+        let (s, x, y) = best?;
+        let at = |dx: i64, dy: i64| -> Option<f64> {
+            let xx = x as i64 + dx;
+            let yy = y as i64 + dy;
+            (xx >= 0 && yy >= 0 && xx < sw as i64 && yy < sh as i64)
+                .then(|| scores.get_pixel(xx as u32, yy as u32)[0] as f64)
+        };
+        // Parabolic sub-pixel refinement of the peak.
+        let refine = |m: Option<f64>, c: f64, p: Option<f64>| match (m, p) {
+            (Some(m), Some(p)) => {
+                let den = m - 2.0 * c + p;
+                if den < -1e-12 {
+                    (0.5 * (m - p) / den).clamp(-0.5, 0.5)
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
+        let c = s as f64;
+        let ox = refine(at(-1, 0), c, at(1, 0));
+        let oy = refine(at(0, -1), c, at(0, 1));
+        Some((
+            c,
+            Vector2::new(
+                rect.x0 as f64 + x as f64 + ox + side / 2.0,
+                rect.y0 as f64 + y as f64 + oy + side / 2.0,
+            ),
+        ))
+    }
+
+    /// Coarse full-frame scan for `appearance`: centres of blobs big enough for a body of
+    /// `radius_px`.
+    fn coarse_scan(
+        &self,
+        image: &RgbImage,
+        appearance: Appearance,
+        radius_px: f64,
+    ) -> Vec<Vector2<f64>> {
+        let s = self.cfg.acquire_stride_px;
+        let (w, h) = (image.width() / s, image.height() / s);
+        if w == 0 || h == 0 {
+            return Vec::new();
+        }
+        let mask = GrayImage::from_fn(w, h, |x, y| {
+            let p = image.get_pixel(x * s + s / 2, y * s + s / 2).0;
+            Luma([if self.classify(p, appearance).0 {
+                255
+            } else {
+                0
+            }])
+        });
+        let labels = connected_components(&mask, Connectivity::Eight, Luma([0u8]));
+        let mut acc: BTreeMap<u32, [f64; 3]> = BTreeMap::new();
+        for (x, y, l) in labels.enumerate_pixels() {
+            if l[0] != 0 {
+                let a = acc.entry(l[0]).or_insert([0.0; 3]);
+                a[0] += 1.0;
+                a[1] += x as f64;
+                a[2] += y as f64;
+            }
+        }
+        let expected = std::f64::consts::PI * radius_px * radius_px / (s * s) as f64;
+        let min_count = (self.cfg.area_ratio_range[0] * expected).max(1.0);
+        acc.values()
+            .filter(|a| a[0] >= min_count)
+            .map(|a| {
+                Vector2::new(
+                    (a[1] / a[0] + 0.5) * s as f64,
+                    (a[2] / a[0] + 0.5) * s as f64,
+                )
+            })
+            .collect()
+    }
+
+    /// Look for every target in `image` seen by `camera`; one detection per target, in order.
+    pub fn detect(
+        &mut self,
+        image: &RgbImage,
+        camera: &CameraModel,
+        targets: &[Target],
+    ) -> Vec<Detection> {
+        let mut out = vec![Detection::missed(); targets.len()];
+        let (w, h) = image.dimensions();
+        let proj: Vec<Projected> = targets
+            .iter()
+            .map(|t| {
+                let mpp = camera.metres_per_pixel_at(t.plane_z_m);
+                let ok = mpp.is_finite() && mpp > 0.0;
+                let radius_px = if ok { t.radius_m / mpp } else { 0.0 };
+                let gate_px = if ok {
+                    (t.search_radius_m + self.cfg.search_margin_m) / mpp
+                } else {
+                    0.0
+                };
+                let predicted_px = camera.pixel_from_world(&Vector3::new(
+                    t.predicted_m.x,
+                    t.predicted_m.y,
+                    t.plane_z_m,
+                ));
+                Projected {
+                    predicted_px,
+                    radius_px,
+                    gate_px,
+                }
+            })
+            .collect();
+        let mut groups: Vec<Appearance> = targets.iter().map(|t| t.appearance).collect();
+        groups.sort();
+        groups.dedup();
+        for g in groups {
+            let members: Vec<usize> = (0..targets.len())
+                .filter(|&i| targets[i].appearance == g && proj[i].radius_px > 0.0)
+                .collect();
+            self.detect_group(image, camera, targets, &proj, &members, g, (w, h), &mut out);
+        }
+        out
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn detect_group(
+        &mut self,
+        image: &RgbImage,
+        camera: &CameraModel,
+        targets: &[Target],
+        proj: &[Projected],
+        members: &[usize],
+        g: Appearance,
+        (w, h): (u32, u32),
+        out: &mut [Detection],
+    ) {
+        if members.is_empty() {
+            return;
+        }
+        let max_r = members
+            .iter()
+            .map(|&i| proj[i].radius_px)
+            .fold(0.0, f64::max);
+        // 1. Windows.
+        let mut rects: Vec<Rect> = Vec::new();
+        for &i in members {
+            if targets[i].lost {
+                continue;
+            }
+            if let Some(c) = proj[i].predicted_px {
+                if let Some(r) =
+                    Rect::around(c, proj[i].gate_px + 2.0 * proj[i].radius_px + 3.0, w, h)
+                {
+                    rects.push(r);
+                }
+            }
+        }
+        if members.iter().any(|&i| targets[i].lost) {
+            let min_r = members
+                .iter()
+                .map(|&i| proj[i].radius_px)
+                .fold(f64::INFINITY, f64::min);
+            for c in self.coarse_scan(image, g, min_r) {
+                let half = 2.0 * max_r + 2.0 * self.cfg.acquire_stride_px as f64 + 4.0;
+                if let Some(r) = Rect::around(c, half, w, h) {
+                    rects.push(r);
+                }
+            }
+        }
+        let rects = merge_rects(rects);
+        // 2–4. Blobs.
+        let blobs: Vec<Blob> = rects.iter().flat_map(|r| self.blobs(image, r, g)).collect();
+        // 5. Pairs (target, blob) within reach, with their checks.
+        struct Pair {
+            lost: bool,
+            cost: f64,
+            target: usize,
+            blob: usize,
+            verdict: Result<f64, RejectReason>,
+        }
+        let mut pairs: Vec<Pair> = Vec::new();
+        for &i in members {
+            let p = proj[i];
+            let expected = std::f64::consts::PI * p.radius_px * p.radius_px;
+            for (b, blob) in blobs.iter().enumerate() {
+                let (lost, cost) = match (targets[i].lost, p.predicted_px) {
+                    (false, Some(c)) => {
+                        let d = (blob.centroid_px - c).norm();
+                        if d > p.gate_px + p.radius_px {
+                            continue;
+                        }
+                        (false, d / (p.gate_px + p.radius_px).max(1e-9))
+                    }
+                    (_, c) => (
+                        true,
+                        c.map(|c| (blob.centroid_px - c).norm()).unwrap_or(0.0),
+                    ),
+                };
+                let ratio = blob.area_px / expected.max(1e-9);
+                let [lo, hi] = self.cfg.area_ratio_range;
+                let verdict = if ratio < lo || (ratio > hi && ratio > 0.0) {
+                    // A blob too big for one may hold two: judged again when split.
+                    Err(RejectReason::Area)
+                } else {
+                    match self.match_disc(image, g, blob.centroid_px, p.radius_px, 1.5) {
+                        Some((s, _)) if s >= self.cfg.min_template_score => Ok(s),
+                        _ => Err(RejectReason::Template),
+                    }
+                };
+                pairs.push(Pair {
+                    lost,
+                    cost,
+                    target: i,
+                    blob: b,
+                    verdict,
+                });
+            }
+        }
+        // 6. Greedy assignment: tracked bodies first, nearest first.
+        pairs.sort_by(|a, b| {
+            (a.lost, a.cost)
+                .partial_cmp(&(b.lost, b.cost))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let mut blob_owner: Vec<Option<usize>> = vec![None; blobs.len()];
+        let mut assigned: BTreeMap<usize, (usize, f64)> = BTreeMap::new();
+        for pr in pairs.iter() {
+            let Ok(score) = pr.verdict else { continue };
+            if assigned.contains_key(&pr.target) || blob_owner[pr.blob].is_some() {
+                continue;
+            }
+            blob_owner[pr.blob] = Some(pr.target);
+            assigned.insert(pr.target, (pr.blob, score));
+        }
+        // Crossings: a tracked body left without a blob whose gate holds a blob owned by another
+        // body (or a blob too big for one): locate each by template matching near its own
+        // prediction.
+        let mut split: BTreeMap<usize, ()> = BTreeMap::new();
+        for &i in members {
+            if assigned.contains_key(&i) || targets[i].lost {
+                continue;
+            }
+            let shared = pairs.iter().find(|pr| {
+                pr.target == i
+                    && (blob_owner[pr.blob].is_some() || pr.verdict == Err(RejectReason::Area))
+            });
+            if let Some(pr) = shared {
+                split.insert(i, ());
+                if let Some(other) = blob_owner[pr.blob] {
+                    split.insert(other, ());
+                }
+            }
+        }
+        for (&i, _) in split.iter() {
+            let (Some(c), p) = (proj[i].predicted_px, proj[i]) else {
+                continue;
+            };
+            let reach = p.gate_px.min(2.0 * p.radius_px).max(2.0);
+            let found = self.match_disc(image, g, c, p.radius_px, reach);
+            out[i] = match found {
+                Some((s, px)) if s >= self.cfg.min_template_score => {
+                    assigned.remove(&i);
+                    self.located(camera, &targets[i], px, 0.0, s, true)
+                }
+                _ => {
+                    assigned.remove(&i);
+                    Detection {
+                        status: DetectionStatus::Rejected(RejectReason::Template),
+                        pixel_px: c,
+                        merged: true,
+                        ..Detection::missed()
+                    }
+                }
+            };
+        }
+        // 7. Results.
+        for &i in members {
+            if split.contains_key(&i) {
+                continue;
+            }
+            if let Some(&(b, score)) = assigned.get(&i) {
+                let blob = blobs[b];
+                let mut d = self.located(
+                    camera,
+                    &targets[i],
+                    blob.centroid_px,
+                    blob.area_px,
+                    score,
+                    false,
+                );
+                d.area_px = blob.area_px;
+                out[i] = d;
+            } else if let Some(pr) = pairs.iter().find(|pr| pr.target == i) {
+                let reason = match pr.verdict {
+                    Err(r) => r,
+                    Ok(_) => RejectReason::Template,
+                };
+                out[i] = Detection {
+                    status: DetectionStatus::Rejected(reason),
+                    pixel_px: blobs[pr.blob].centroid_px,
+                    area_px: blobs[pr.blob].area_px,
+                    ..Detection::missed()
+                };
+            }
+        }
+    }
+
+    fn located(
+        &self,
+        camera: &CameraModel,
+        target: &Target,
+        px: Vector2<f64>,
+        area_px: f64,
+        score: f64,
+        merged: bool,
+    ) -> Detection {
+        match camera.world_from_pixel(&px, target.plane_z_m) {
+            Some(p) => Detection {
+                status: DetectionStatus::Detected,
+                pixel_px: px,
+                position_m: p,
+                area_px,
+                template_score: score,
+                merged,
+            },
+            None => Detection {
+                status: DetectionStatus::Rejected(RejectReason::OffPlane),
+                pixel_px: px,
+                area_px,
+                template_score: score,
+                merged,
+                ..Detection::missed()
+            },
+        }
+    }
+}
+
+fn finite_or(x: f64, default: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        default
+    }
+}
+
+/// Merge overlapping rectangles until none overlap.
+fn merge_rects(mut rects: Vec<Rect>) -> Vec<Rect> {
+    let mut changed = true;
+    while changed {
+        changed = false;
+        'outer: for i in 0..rects.len() {
+            for j in (i + 1)..rects.len() {
+                if rects[i].overlaps(&rects[j]) {
+                    let u = rects[i].union(&rects[j]);
+                    rects[i] = u;
+                    rects.swap_remove(j);
+                    changed = true;
+                    break 'outer;
+                }
+            }
+        }
+    }
+    rects
+}
+
+/// An antialiased disc of `radius_px` (255 inside) centred in a square with a 3 px empty rim.
+fn disc_template(radius_px: f64) -> GrayImage {
+    let side = 2 * (radius_px.ceil() as u32 + 3) + 1;
+    let c = side as f64 / 2.0;
+    GrayImage::from_fn(side, side, |x, y| {
+        let mut inside = 0u32;
+        for sy in 0..4 {
+            for sx in 0..4 {
+                let u = x as f64 + (sx as f64 + 0.5) / 4.0 - c;
+                let v = y as f64 + (sy as f64 + 0.5) / 4.0 - c;
+                if u * u + v * v <= radius_px * radius_px {
+                    inside += 1;
+                }
+            }
+        }
+        Luma([(inside * 255 / 16) as u8])
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hsv_of_markers() {
+        let (h, s, v) = hsv([255, 220, 0]);
+        assert!((h - 51.76).abs() < 0.1 && s > 0.99 && v > 0.99);
+        let (h, _, _) = hsv([230, 30, 30]);
+        assert!(h.abs() < 1e-9);
+        assert!((hue_distance_deg(350.0, 10.0) - 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn palette_assignment_and_dark() {
+        let t = Tracker::new(&TrackerConfig::default());
+        assert_eq!(t.marker_of([255, 220, 0]), Some(0));
+        assert_eq!(t.marker_of([200, 40, 35]), Some(1));
+        assert_eq!(t.marker_of([120, 180, 210]), None); // water blue
+        assert!(t.classify([30, 30, 35], Appearance::Dark).0);
+        assert!(!t.classify([150, 200, 225], Appearance::Dark).0);
+    }
+
+    #[test]
+    fn merge_rects_merges_chains() {
+        let r = |x0, y0, x1, y1| Rect { x0, y0, x1, y1 };
+        let m = merge_rects(vec![r(0, 0, 10, 10), r(20, 0, 30, 10), r(9, 0, 21, 5)]);
+        assert_eq!(m, vec![r(0, 0, 30, 10)]);
+    }
+
+    #[test]
+    fn template_is_a_centred_disc() {
+        let t = disc_template(5.0);
+        assert_eq!(t.width(), 2 * (5 + 3) + 1);
+        let sum: u64 = t.pixels().map(|p| p[0] as u64).sum();
+        let area = sum as f64 / 255.0;
+        assert!((area - std::f64::consts::PI * 25.0).abs() < 2.0, "{area}");
+    }
+}
