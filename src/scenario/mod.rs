@@ -578,9 +578,10 @@ pub struct TrackerConfig {
     pub dark_max_value: f64,
     /// Radius of the square structuring element of the opening and closing, px (1; 0: none).
     pub morphology_radius_px: u8,
-    /// Smallest and largest blob area as a fraction of the expected area (0.3, 2.5).
+    /// Smallest and largest blob area as a fraction of the expected area (0.7, 1.6: a marker
+    /// half hidden by a nearer shell gives a biased centroid, better a miss).
     pub area_ratio_range: [f64; 2],
-    /// Smallest normalised cross-correlation with the body's template to accept a blob (0.6).
+    /// Smallest normalised cross-correlation with the body's template to accept a blob (0.8).
     pub min_template_score: f64,
     /// Search margin around each predicted position beyond the filter's 3σ, m (0.1).
     pub search_margin_m: f64,
@@ -606,8 +607,8 @@ impl Default for TrackerConfig {
             min_value: 0.2,
             dark_max_value: 0.22,
             morphology_radius_px: 1,
-            area_ratio_range: [0.3, 2.5],
-            min_template_score: 0.6,
+            area_ratio_range: [0.7, 1.6],
+            min_template_score: 0.8,
             search_margin_m: 0.1,
             acquire_stride_px: 4,
         }
@@ -626,9 +627,10 @@ pub struct FilterConfig {
     pub robot_accel_sigma_mps2: f64,
     /// Process noise: robots' turn rate, rad/s (0.5).
     pub robot_turn_sigma_radps: f64,
-    /// Process noise: obstacles' acceleration along their course, m/s² (0.01).
+    /// Process noise: obstacles' acceleration along their course, m/s² (0.002: nearly constant
+    /// velocity, so the velocity estimate settles to mm/s).
     pub obstacle_accel_sigma_mps2: f64,
-    /// Process noise: obstacles' turn rate, rad/s (0.05).
+    /// Process noise: obstacles' turn rate, rad/s (0.02).
     pub obstacle_turn_sigma_radps: f64,
     /// Outlier gate on the squared Mahalanobis distance of a position fix (13.8: χ², 2 dof,
     /// 99.9 %).
@@ -652,8 +654,8 @@ impl Default for FilterConfig {
             heading_sigma_rad: 0.05,
             robot_accel_sigma_mps2: 0.1,
             robot_turn_sigma_radps: 0.5,
-            obstacle_accel_sigma_mps2: 0.01,
-            obstacle_turn_sigma_radps: 0.05,
+            obstacle_accel_sigma_mps2: 0.002,
+            obstacle_turn_sigma_radps: 0.02,
             gate_chi2: 13.8,
             heading_from_yaw: false,
             course_baseline_s: 0.5,

@@ -150,9 +150,27 @@ impl BodyTrack {
         (3.0 * l.sqrt()).min(MAX_SEARCH_RADIUS_M)
     }
 
-    /// Fuse a fix, restarting the track where it was lost or consistently rejected.
-    fn fuse(&mut self, t_s: f64, z: Vector2<f64>, cfg: &FilterConfig) -> ObservationStatus {
+    /// Fuse a fix, restarting the track where it was lost or consistently rejected, unless
+    /// `may_restart` is false (the fix may belong to another body).
+    fn fuse(
+        &mut self,
+        t_s: f64,
+        z: Vector2<f64>,
+        cfg: &FilterConfig,
+        may_restart: bool,
+    ) -> ObservationStatus {
         if self.lost(cfg) {
+            // Still where the model says (e.g. after an occlusion): carry on.
+            if self.filter.update_position(t_s, z).accepted() {
+                self.misses = 0;
+                self.rejections = 0;
+                self.last_rejected = None;
+                return ObservationStatus::Accepted;
+            }
+            if !may_restart {
+                self.misses += 1;
+                return ObservationStatus::Rejected(RejectReason::Occluded);
+            }
             self.restart(t_s, z);
             return ObservationStatus::Restarted;
         }
@@ -172,7 +190,7 @@ impl BodyTrack {
                 self.rejections = if consistent { self.rejections + 1 } else { 1 };
                 let previous = self.last_rejected;
                 self.last_rejected = Some((t_s, z));
-                if self.rejections >= REINIT_AFTER_REJECTIONS {
+                if self.rejections >= REINIT_AFTER_REJECTIONS && may_restart {
                     // The body is not where the model says: restart from the last two fixes.
                     self.restart_from(previous, t_s, z);
                     return ObservationStatus::Restarted;
@@ -413,6 +431,21 @@ impl Sensing {
         }
         let detections = c.tracker.detect(image, camera, &targets);
         let nr = c.robots.len();
+        // A fix may restart a track only if it is clearly its own: not split from a shared
+        // blob, and not where another body of the same looks is expected.
+        let may_restart: Vec<bool> = detections
+            .iter()
+            .enumerate()
+            .map(|(k, d)| {
+                let z = Vector2::new(d.position_m.x, d.position_m.y);
+                !d.merged
+                    && targets.iter().enumerate().all(|(j, o)| {
+                        j == k
+                            || o.appearance != targets[k].appearance
+                            || (o.predicted_m - z).norm() > o.radius_m + targets[k].radius_m
+                    })
+            })
+            .collect();
         let mut report = FrameReport {
             t_s,
             ..FrameReport::default()
@@ -427,7 +460,10 @@ impl Sensing {
             let (status, fix) = match d.status {
                 DetectionStatus::Detected => {
                     let z = Vector2::new(d.position_m.x, d.position_m.y);
-                    (track.fuse(t_s, z, &fcfg), Some(d.position_m))
+                    (
+                        track.fuse(t_s, z, &fcfg, may_restart[k]),
+                        Some(d.position_m),
+                    )
                 }
                 DetectionStatus::Missed => {
                     track.misses += 1;

@@ -73,6 +73,8 @@ pub enum RejectReason {
     Template,
     /// Its pixel does not meet the body's plane.
     OffPlane,
+    /// Hidden by (or merged with) a nearer body of the same appearance.
+    Occluded,
 }
 
 /// The outcome for one body in one frame.
@@ -115,6 +117,9 @@ impl Detection {
         }
     }
 }
+
+/// A blob this many times its owner's expected area holds more than one body.
+const MERGED_AREA_RATIO: f64 = 1.3;
 
 /// A rectangle of pixels, exclusive ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -209,8 +214,8 @@ impl Tracker {
         cfg.hue_tolerance_deg = finite_or(cfg.hue_tolerance_deg, 20.0).clamp(1.0, 90.0);
         cfg.acquire_stride_px = cfg.acquire_stride_px.max(1);
         let [lo, hi] = cfg.area_ratio_range;
-        let lo = finite_or(lo, 0.3).max(0.0);
-        let hi = finite_or(hi, 2.5).max(lo);
+        let lo = finite_or(lo, 0.7).max(0.0);
+        let hi = finite_or(hi, 1.6).max(lo);
         cfg.area_ratio_range = [lo, hi];
         cfg.search_margin_m = finite_or(cfg.search_margin_m, 0.1).max(0.0);
         let palette_hue_deg = cfg.marker_palette_rgb.iter().map(|c| hsv(*c).0).collect();
@@ -264,7 +269,9 @@ impl Tracker {
             Appearance::Dark => {
                 let v = p[0].max(p[1]).max(p[2]) as f64 / 255.0;
                 let dmax = self.cfg.dark_max_value;
-                let soft = ((1.5 * dmax - v) / (1.5 * dmax).max(1e-9)).clamp(0.0, 1.0);
+                // 1 at and below the threshold, fading to 0 at 1.5× it: shading inside the
+                // body must not pull the centroid, only partly covered edge pixels should.
+                let soft = ((1.5 * dmax - v) / (0.5 * dmax).max(1e-9)).clamp(0.0, 1.0);
                 (v <= dmax, soft)
             }
             Appearance::Marker(k) => {
@@ -275,7 +282,7 @@ impl Tracker {
                     && v >= 0.5 * self.cfg.min_value
                 {
                     let s0 = 0.5 * self.cfg.min_saturation;
-                    ((s - s0) / (1.0 - s0).max(1e-9)).clamp(0.0, 1.0)
+                    ((s - s0) / (self.cfg.min_saturation - s0).max(1e-9)).clamp(0.0, 1.0)
                 } else {
                     0.0
                 };
@@ -606,18 +613,42 @@ impl Tracker {
             blob_owner[pr.blob] = Some(pr.target);
             assigned.insert(pr.target, (pr.blob, score));
         }
-        // Crossings: a tracked body left without a blob whose gate holds a blob owned by another
-        // body (or a blob too big for one): locate each by template matching near its own
+        // Crossings and merges. A blob's centroid is not trusted when the blob is too big for
+        // its owner, or when another unassigned body of the same looks is predicted on it; nor
+        // is "nothing" for a tracked body whose gate holds a blob owned by another or one too
+        // big for anyone. Each such body is located by template matching near its own
         // prediction.
         let mut split: BTreeMap<usize, ()> = BTreeMap::new();
+        for (b, blob) in blobs.iter().enumerate() {
+            let Some(o) = blob_owner[b] else { continue };
+            let expected = std::f64::consts::PI * proj[o].radius_px.powi(2);
+            let blob_r = (blob.area_px / std::f64::consts::PI).sqrt();
+            let sharers: Vec<usize> = members
+                .iter()
+                .copied()
+                .filter(|&j| {
+                    !assigned.contains_key(&j)
+                        && proj[j].predicted_px.is_some_and(|c| {
+                            (c - blob.centroid_px).norm() <= blob_r + proj[j].radius_px
+                        })
+                })
+                .collect();
+            if blob.area_px > MERGED_AREA_RATIO * expected || !sharers.is_empty() {
+                split.insert(o, ());
+                for j in sharers {
+                    split.insert(j, ());
+                }
+            }
+        }
         for &i in members {
             if assigned.contains_key(&i) || targets[i].lost {
                 continue;
             }
-            let shared = pairs.iter().find(|pr| {
-                pr.target == i
-                    && (blob_owner[pr.blob].is_some() || pr.verdict == Err(RejectReason::Area))
-            });
+            let expected = std::f64::consts::PI * proj[i].radius_px.powi(2);
+            let too_big = |b: usize| blobs[b].area_px > self.cfg.area_ratio_range[1] * expected;
+            let shared = pairs
+                .iter()
+                .find(|pr| pr.target == i && (blob_owner[pr.blob].is_some() || too_big(pr.blob)));
             if let Some(pr) = shared {
                 split.insert(i, ());
                 if let Some(other) = blob_owner[pr.blob] {
@@ -625,26 +656,45 @@ impl Tracker {
                 }
             }
         }
-        for (&i, _) in split.iter() {
+        // Nearest the camera first: where two peaks coincide, the nearer body hides the other.
+        let mut order: Vec<usize> = split.keys().copied().collect();
+        order.sort_by(|a, b| {
+            targets[*b]
+                .plane_z_m
+                .partial_cmp(&targets[*a].plane_z_m)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let mut taken: Vec<(Vector2<f64>, f64)> = Vec::new();
+        for i in order {
+            assigned.remove(&i);
             let (Some(c), p) = (proj[i].predicted_px, proj[i]) else {
                 continue;
             };
             let reach = p.gate_px.min(2.0 * p.radius_px).max(2.0);
             let found = self.match_disc(image, g, c, p.radius_px, reach);
             out[i] = match found {
-                Some((s, px)) if s >= self.cfg.min_template_score => {
-                    assigned.remove(&i);
-                    self.located(camera, &targets[i], px, 0.0, s, true)
-                }
-                _ => {
-                    assigned.remove(&i);
+                Some((_, px))
+                    if taken
+                        .iter()
+                        .any(|(q, r)| (px - q).norm() < 0.5 * (r + p.radius_px)) =>
+                {
                     Detection {
-                        status: DetectionStatus::Rejected(RejectReason::Template),
-                        pixel_px: c,
+                        status: DetectionStatus::Rejected(RejectReason::Occluded),
+                        pixel_px: px,
                         merged: true,
                         ..Detection::missed()
                     }
                 }
+                Some((s, px)) if s >= self.cfg.min_template_score => {
+                    taken.push((px, p.radius_px));
+                    self.located(camera, &targets[i], px, 0.0, s, true)
+                }
+                _ => Detection {
+                    status: DetectionStatus::Rejected(RejectReason::Template),
+                    pixel_px: c,
+                    merged: true,
+                    ..Detection::missed()
+                },
             };
         }
         // 7. Results.

@@ -5,3 +5,4 @@ mod control;
 mod currents;
 mod physics;
 mod scenario;
+mod sensing;
