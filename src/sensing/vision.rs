@@ -249,6 +249,10 @@ impl Tracker {
     /// Palette index of a marker pixel, if it is one.
     fn marker_of(&self, p: [u8; 3]) -> Option<usize> {
         let (h, s, v) = hsv(p);
+        self.marker_of_hsv(h, s, v)
+    }
+
+    fn marker_of_hsv(&self, h: f64, s: f64, v: f64) -> Option<usize> {
         if s < self.cfg.min_saturation || v < self.cfg.min_value {
             return None;
         }
@@ -275,17 +279,17 @@ impl Tracker {
                 (v <= dmax, soft)
             }
             Appearance::Marker(k) => {
-                let yes = self.marker_of(p) == Some(k);
                 let (h, s, v) = hsv(p);
+                let s0 = 0.5 * self.cfg.min_saturation;
+                if s < s0 || v < 0.5 * self.cfg.min_value {
+                    return (false, 0.0);
+                }
                 let hk = self.palette_hue_deg.get(k).copied().unwrap_or(0.0);
-                let soft = if hue_distance_deg(h, hk) <= 1.5 * self.cfg.hue_tolerance_deg
-                    && v >= 0.5 * self.cfg.min_value
-                {
-                    let s0 = 0.5 * self.cfg.min_saturation;
-                    ((s - s0) / (self.cfg.min_saturation - s0).max(1e-9)).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
+                if hue_distance_deg(h, hk) > 1.5 * self.cfg.hue_tolerance_deg {
+                    return (false, 0.0);
+                }
+                let yes = self.marker_of_hsv(h, s, v) == Some(k);
+                let soft = ((s - s0) / (self.cfg.min_saturation - s0).max(1e-9)).clamp(0.0, 1.0);
                 (yes, soft)
             }
         }
@@ -834,6 +838,49 @@ mod tests {
         let r = |x0, y0, x1, y1| Rect { x0, y0, x1, y1 };
         let m = merge_rects(vec![r(0, 0, 10, 10), r(20, 0, 30, 10), r(9, 0, 21, 5)]);
         assert_eq!(m, vec![r(0, 0, 30, 10)]);
+    }
+
+    #[test]
+    fn odd_inputs_give_statuses_not_panics() {
+        let mut t = Tracker::new(&TrackerConfig::default());
+        let cam = CameraModel::looking_down(Vector3::new(1.0, 1.0, 4.0), 1.0, 1024, 1024);
+        let target = |p: Vector2<f64>, lost| Target {
+            appearance: Appearance::Dark,
+            plane_z_m: -0.5,
+            radius_m: 0.1,
+            predicted_m: p,
+            search_radius_m: 0.05,
+            lost,
+        };
+        let water = |w, h| RgbImage::from_pixel(w, h, image::Rgb([120, 180, 210]));
+        for img in [water(0, 0), water(8, 8), water(1024, 1024)] {
+            let d = t.detect(
+                &img,
+                &cam,
+                &[
+                    target(Vector2::new(f64::NAN, 0.0), false),
+                    target(Vector2::new(50.0, -3.0), false),
+                    target(Vector2::new(1.0, 1.0), true),
+                ],
+            );
+            assert_eq!(d.len(), 3);
+            assert!(d.iter().all(|d| d.status == DetectionStatus::Missed));
+        }
+        // A plane above the camera.
+        let mut above = target(Vector2::new(1.0, 1.0), false);
+        above.plane_z_m = 5.0;
+        let d = t.detect(&water(64, 64), &cam, &[above]);
+        assert_eq!(d[0].status, DetectionStatus::Missed);
+        // All dark: one blob far too big for a ball.
+        let d = t.detect(
+            &RgbImage::new(1024, 1024),
+            &cam,
+            &[target(Vector2::new(1.0, 1.0), false)],
+        );
+        assert!(matches!(
+            d[0].status,
+            DetectionStatus::Rejected(_) | DetectionStatus::Missed
+        ));
     }
 
     #[test]
