@@ -293,7 +293,8 @@ impl TrackFilter {
     /// Fuse a camera position fix at `t_s` (gated), then the course it implies.
     pub fn update_position(&mut self, t_s: f64, z_m: Vector2<f64>) -> UpdateOutcome {
         let nis = self.position_nis(t_s, &z_m);
-        if !(nis <= self.params.gate_chi2) {
+        // NaN distances fail the gate too.
+        if nis.is_nan() || nis > self.params.gate_chi2 {
             return UpdateOutcome::Rejected { nis };
         }
         if !self.moving {
@@ -399,7 +400,7 @@ impl TrackFilter {
         let h = RowVector4::new(0.0, 0.0, 0.0, 1.0);
         let nu = wrap_angle(theta_rad - self.x[3]);
         let s = self.p[(3, 3)] + r;
-        if !(s > 0.0) {
+        if s.is_nan() || s <= 0.0 {
             return;
         }
         let g = self.p.column(3) / s;

@@ -247,6 +247,7 @@ impl Tracker {
     }
 
     /// Palette index of a marker pixel, if it is one.
+    #[cfg(test)]
     fn marker_of(&self, p: [u8; 3]) -> Option<usize> {
         let (h, s, v) = hsv(p);
         self.marker_of_hsv(h, s, v)

@@ -113,11 +113,14 @@ fn outliers_are_gated_out() {
 // ---------------------------------------------------------------------------------------------
 // The tracker on CPU-drawn frames.
 
+/// Position and velocity at a time.
+type Motion = Box<dyn Fn(f64) -> (Vector3<f64>, Vector3<f64>)>;
+
 /// A moving body of the test: its looks and its motion.
 struct Mover {
     robot: Option<[u8; 3]>,
     radius_m: f64,
-    motion: Box<dyn Fn(f64) -> (Vector3<f64>, Vector3<f64>)>,
+    motion: Motion,
 }
 
 impl Mover {
