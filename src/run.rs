@@ -83,6 +83,9 @@ pub struct RunSummary {
     pub robots: Vec<RobotSummary>,
     /// Per pair.
     pub pairs: Vec<PairSummary>,
+    /// The vision tracker against ground truth (camera runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<crate::sim::TrackerStats>,
 }
 
 /// A request to write the QP robot `robot` solved at control step `step` (0-based).
@@ -323,6 +326,7 @@ fn summarize(
         min_clearance_m: m.min_clearance_m(),
         robots: m.robot_summaries(),
         pairs: m.pair_summaries(),
+        tracker: sim.tracker_stats(),
     }
 }
 

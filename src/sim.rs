@@ -12,7 +12,11 @@
 //!   actuate   (commands, yaw)             => applied wrenches
 //!   physics   (wrenches, currents)        => world at t + dt, pair distances (parry)
 //!   measure   (world, pairs, wrenches)    => metrics
+//!   camera    (world truth, when a frame is due) => frame => tracker fixes => filters
 //! ```
+//!
+//! In `camera` mode the frames come from the CPU ray caster of [`crate::sensing::synthetic`]
+//! (the wgpu renderer is not wired into the loop yet); the controller sees the filters' estimates.
 
 use nalgebra::Vector3;
 
@@ -24,8 +28,15 @@ use crate::currents::{CurrentField, WakeSource};
 use crate::metrics::{Metrics, PairKindLabel};
 use crate::planning::Reference;
 use crate::scenario::Scenario;
-use crate::sensing::{Estimates, Sensing};
+use crate::scenario::SensingMode;
+use crate::sensing::synthetic::{
+    draw_frame, SceneBody as SyntheticBody, SceneBodyKind, SceneStyle,
+};
+use crate::sensing::{CameraModel, Estimates, ObservationStatus, Sensing};
 use crate::world::{BodyState, PairKind, World, WorldError};
+
+/// Random stream of the camera frames' sensor noise.
+const CAMERA_SEED_STREAM: u64 = 0x4341_4d45;
 
 /// Random stream of the controllers (RS-AMPC's escape draws), one seed per robot.
 const CONTROLLER_SEED_STREAM: u64 = 0x434f_4e54;
@@ -68,6 +79,34 @@ pub struct SimData {
     commands: Vec<Command>,
     last_force_n: Vec<Vector3<f64>>,
     metrics: Metrics,
+    camera: Option<CameraLoop>,
+}
+
+/// The camera loop's state: the nominal camera, the frame source, and tracker statistics.
+struct CameraLoop {
+    camera: CameraModel,
+    style: SceneStyle,
+    frame: u64,
+    stats: TrackerStats,
+}
+
+/// How the vision tracker did against ground truth over a run (camera mode).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct TrackerStats {
+    /// Camera frames processed.
+    pub frames: u64,
+    /// Fraction of body sightings (bodies × frames) the tracker fixed and the filter accepted.
+    pub recall: f64,
+    /// RMSE of the accepted fixes against the true positions (horizontal), m.
+    pub rmse_m: f64,
+    /// Fixes closer to another body's true position than to their own track's body.
+    pub id_switches: u64,
+    #[serde(skip)]
+    sightings: u64,
+    #[serde(skip)]
+    accepted: u64,
+    #[serde(skip)]
+    sq_err_m2: f64,
 }
 
 /// A run in progress: the model and its data.
@@ -110,6 +149,19 @@ impl<'a> Simulation<'a> {
             last_force_n: vec![Vector3::zeros(); scenario.robots.len()],
             references,
             metrics,
+            camera: (scenario.sensing.mode == SensingMode::Camera).then(|| CameraLoop {
+                camera: CameraModel::nominal(
+                    &scenario.sensing.camera,
+                    scenario.pool.bounds().as_ref(),
+                ),
+                style: SceneStyle {
+                    floor_z_m: scenario.pool.bounds().map_or(-3.0, |p| -p.depth_m),
+                    seed: scenario.derived_seed(CAMERA_SEED_STREAM, 0),
+                    ..SceneStyle::default()
+                },
+                frame: 0,
+                stats: TrackerStats::default(),
+            }),
         };
         Ok(Self {
             model: scenario,
@@ -120,6 +172,11 @@ impl<'a> Simulation<'a> {
     /// The scenario being run.
     pub fn model(&self) -> &Scenario {
         self.model
+    }
+
+    /// The vision tracker's statistics so far (camera mode only).
+    pub fn tracker_stats(&self) -> Option<TrackerStats> {
+        self.data.camera.as_ref().map(|c| c.stats)
     }
 
     /// The run's metrics so far.
@@ -240,10 +297,95 @@ impl<'a> Simulation<'a> {
 
         for _ in 0..model.physics_steps_per_control() {
             self.physics_step(dt_s);
+            self.camera_stage();
         }
         self.data.control_step += 1;
         self.data.t_s = self.data.control_step as f64 * period_s;
         record
+    }
+
+    /// camera: (world truth, t) => frame => tracker fixes => filters (when a frame is due).
+    fn camera_stage(&mut self) {
+        let model = self.model;
+        let d = &mut self.data;
+        let t_s = d.world.time_s();
+        let Some(cam) = d.camera.as_mut() else {
+            return;
+        };
+        if !d.sensing.frame_due(t_s) {
+            return;
+        }
+        let robots: Vec<BodyState> = (0..d.world.robot_count())
+            .map(|i| d.world.robot_state(i))
+            .collect();
+        let obstacles: Vec<BodyState> = (0..d.world.obstacle_count())
+            .map(|j| d.world.obstacle_state(j))
+            .collect();
+        let tcfg = &model.sensing.tracker;
+        let palette = &tcfg.marker_palette_rgb;
+        let mut bodies = Vec::with_capacity(robots.len() + obstacles.len());
+        for (i, s) in robots.iter().enumerate() {
+            bodies.push(SyntheticBody {
+                position_m: s.position_m,
+                kind: SceneBodyKind::Robot {
+                    marker_rgb: palette
+                        .get(i % palette.len().max(1))
+                        .copied()
+                        .unwrap_or([255, 220, 0]),
+                    shell_radius_m: model.robots[i].plant.collision_radius_m,
+                    marker_radius_m: tcfg.marker_radius_m,
+                    marker_height_m: tcfg.marker_height_m,
+                    yaw_rad: s.yaw_rad,
+                },
+            });
+        }
+        for (j, s) in obstacles.iter().enumerate() {
+            bodies.push(SyntheticBody {
+                position_m: s.position_m,
+                kind: SceneBodyKind::Ball {
+                    radius_m: model.obstacles[j].radius_m,
+                    rgb: [30, 30, 34],
+                },
+            });
+        }
+        let image = draw_frame(&cam.camera, &bodies, &cam.style, cam.frame);
+        cam.frame += 1;
+        let z: Vec<f64> = robots.iter().map(|s| s.position_m.z).collect();
+        let report = d.sensing.observe_frame(t_s, &image, &cam.camera, &z);
+        let truth: Vec<Vector3<f64>> = robots
+            .iter()
+            .chain(obstacles.iter())
+            .map(|s| s.position_m)
+            .collect();
+        let st = &mut cam.stats;
+        st.frames += 1;
+        for (k, obs) in report
+            .robots
+            .iter()
+            .chain(report.obstacles.iter())
+            .enumerate()
+        {
+            st.sightings += 1;
+            let accepted = matches!(
+                obs.status,
+                ObservationStatus::Accepted | ObservationStatus::Restarted
+            );
+            if let (true, Some(fix)) = (accepted, obs.fix_m) {
+                st.accepted += 1;
+                let e = (fix - truth[k]).xy().norm();
+                st.sq_err_m2 += e * e;
+                let nearest = truth
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| (fix - a.1).xy().norm().total_cmp(&(fix - b.1).xy().norm()))
+                    .map(|(n, _)| n);
+                if nearest != Some(k) {
+                    st.id_switches += 1;
+                }
+            }
+        }
+        st.recall = st.accepted as f64 / st.sightings.max(1) as f64;
+        st.rmse_m = (st.sq_err_m2 / st.accepted.max(1) as f64).sqrt();
     }
 
     fn physics_step(&mut self, dt_s: f64) {

@@ -9,3 +9,4 @@ mod paper;
 mod physics;
 mod plot;
 mod scenario;
+mod sensing;

@@ -95,3 +95,37 @@ fn pool_runs_keep_every_robot_obstacle_distance_above_045() {
         assert_no_qp_trouble(&s);
     }
 }
+
+#[test]
+fn fig17_closes_the_loop_through_the_camera_tracker_and_filter() {
+    use shoal::scenario::Override;
+    let file =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper/fig17_pool_formation.toml");
+    let set = |p: &str, v: &str| Override::new(p, v).unwrap();
+    let s = load_scenario(
+        &file,
+        &[
+            set("sensing.mode", "camera"),
+            set("sensing.camera.width_px", "384"),
+            set("sensing.camera.height_px", "384"),
+            set("duration_s", "16"),
+        ],
+    )
+    .unwrap();
+    let summary = run(&s);
+    assert_eq!(summary.contacts, 0);
+    for p in summary.pairs.iter().filter(|p| p.b.starts_with("obstacle")) {
+        assert!(
+            p.min_distance_m > 0.45,
+            "{} ~ {}: {}",
+            p.a,
+            p.b,
+            p.min_distance_m
+        );
+    }
+    let t = summary.tracker.expect("a camera run reports its tracker");
+    assert_eq!(t.frames, 161);
+    assert!(t.recall >= 0.99, "recall {}", t.recall);
+    assert!(t.rmse_m <= 0.01, "rmse {}", t.rmse_m);
+    assert_eq!(t.id_switches, 0);
+}

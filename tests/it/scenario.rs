@@ -8,10 +8,10 @@ use serde::de::DeserializeOwned;
 use shoal::scenario::{
     load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, AssertConfig,
     AssertOverride, CameraConfig, CenterConfig, CirculationConfig, ControllerConfig,
-    CurrentsConfig, FormationConfig, GaussMarkovConfig, GustsConfig, IssueOrigin, ObstacleConfig,
-    OutputsConfig, Override, PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind,
-    ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue,
-    SensingConfig, SteadyConfig, VariantConfig, WakesConfig,
+    CurrentsConfig, FilterConfig, FormationConfig, GaussMarkovConfig, GustsConfig, IssueOrigin,
+    NoiseConfig, ObstacleConfig, OutputsConfig, Override, PathConfig, PathEnd, PlantConfig,
+    PoolConfig, PoolKind, ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError,
+    ScenarioIssue, SensingConfig, SteadyConfig, TrackerConfig, VariantConfig, WakesConfig,
 };
 
 const MINIMAL: &str =
@@ -498,6 +498,9 @@ fn readme_documents_every_field_with_its_default() {
         section::<ControllerConfig>("`[controller]`", ""),
         section::<SensingConfig>("`[sensing]`", ""),
         section::<CameraConfig>("`[sensing.camera]`", ""),
+        section::<NoiseConfig>("`[sensing.noise]`", ""),
+        section::<TrackerConfig>("`[sensing.tracker]`", ""),
+        section::<FilterConfig>("`[sensing.filter]`", ""),
         section::<OutputsConfig>("`[outputs]`", ""),
         section::<AssertConfig>("`[assert]`", ""),
         section::<AssertOverride>("`[assert.variants.<name>]`", ""),
