@@ -1,0 +1,298 @@
+//! Unit meshes (quad, box, dome, sphere, cylinder) and the per-instance data that places them.
+
+use bytemuck::{Pod, Zeroable};
+use nalgebra::{Matrix3, Matrix4};
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+/// One mesh vertex: local position and normal.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(crate) struct Vertex {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+}
+
+/// One placed mesh: world_from_local, its inverse transpose, albedo + material, marker colour.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(crate) struct Instance {
+    pub world_from_local: [[f32; 4]; 4],
+    pub normal_from_local: [[f32; 4]; 3],
+    pub albedo: [f32; 4],
+    pub marker: [f32; 4],
+}
+
+/// The materials camera.wgsl knows (`albedo.w`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Material {
+    /// Pool floor and walls.
+    Tiles = 0,
+    /// The dry deck around the pool.
+    Deck = 1,
+    /// A robot's shell with its painted marker.
+    Shell = 2,
+    /// Legs and water-jet pods.
+    Dark = 3,
+    /// An obstacle's paint.
+    Obstacle = 4,
+    /// The backdrop of bottomless open water.
+    Abyss = 5,
+}
+
+impl Material {
+    /// The scene pipeline (camera.wgsl's `PART`) that draws this material.
+    pub fn part(self) -> usize {
+        match self {
+            Material::Tiles => 0,
+            Material::Deck => 1,
+            Material::Shell | Material::Dark | Material::Obstacle | Material::Abyss => 2,
+        }
+    }
+}
+
+impl Instance {
+    /// An instance of a mesh placed by `world_from_local` (any invertible affine map).
+    pub fn new(
+        world_from_local: &Matrix4<f64>,
+        albedo_linear: [f64; 3],
+        material: Material,
+        marker_linear: [f64; 3],
+    ) -> Self {
+        let m = world_from_local.cast::<f32>();
+        let linear: Matrix3<f64> = world_from_local.fixed_view::<3, 3>(0, 0).into_owned();
+        // Normals transform by the inverse transpose (non-uniform scales: legs, walls).
+        let n = linear
+            .try_inverse()
+            .map(|inv| inv.transpose())
+            .unwrap_or_else(Matrix3::identity)
+            .cast::<f32>();
+        let col4 = |j: usize| [m[(0, j)], m[(1, j)], m[(2, j)], m[(3, j)]];
+        let col3 = |j: usize| [n[(0, j)], n[(1, j)], n[(2, j)], 0.0];
+        Self {
+            world_from_local: [col4(0), col4(1), col4(2), col4(3)],
+            normal_from_local: [col3(0), col3(1), col3(2)],
+            albedo: [
+                albedo_linear[0] as f32,
+                albedo_linear[1] as f32,
+                albedo_linear[2] as f32,
+                material as u32 as f32,
+            ],
+            marker: [
+                marker_linear[0] as f32,
+                marker_linear[1] as f32,
+                marker_linear[2] as f32,
+                0.0,
+            ],
+        }
+    }
+}
+
+/// The unit meshes, in the order of their ranges in the shared buffers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum MeshKind {
+    /// [0, 1]² at z = 0, normal +z.
+    Quad = 0,
+    /// [−½, ½]³, flat faces.
+    Box = 1,
+    /// Unit hemisphere z ≥ 0 (the shell, dome up).
+    Dome = 2,
+    /// Unit sphere.
+    Sphere = 3,
+    /// Unit radius, z in [0, 1], with caps.
+    Cylinder = 4,
+}
+
+/// All meshes in one vertex and one index buffer.
+pub(crate) struct MeshSet {
+    pub vertices: Vec<Vertex>,
+    pub indices: Vec<u32>,
+    /// Per `MeshKind`: (first index, index count, base vertex).
+    pub ranges: [(u32, u32, i32); 5],
+}
+
+struct Builder {
+    vertices: Vec<Vertex>,
+    indices: Vec<u32>,
+}
+
+impl Builder {
+    fn new() -> Self {
+        Self {
+            vertices: Vec::new(),
+            indices: Vec::new(),
+        }
+    }
+    fn vertex(&mut self, p: [f64; 3], n: [f64; 3]) -> u32 {
+        let i = self.vertices.len() as u32;
+        self.vertices.push(Vertex {
+            position: [p[0] as f32, p[1] as f32, p[2] as f32],
+            normal: [n[0] as f32, n[1] as f32, n[2] as f32],
+        });
+        i
+    }
+    fn quad(&mut self, a: u32, b: u32, c: u32, d: u32) {
+        self.indices.extend_from_slice(&[a, b, c, a, c, d]);
+    }
+}
+
+impl MeshSet {
+    /// Builds every unit mesh; each indexes from its own first vertex (the draw's base vertex).
+    pub fn build() -> Self {
+        let mut set = Self {
+            vertices: Vec::new(),
+            indices: Vec::new(),
+            ranges: [(0, 0, 0); 5],
+        };
+        set.push(MeshKind::Quad, quad());
+        set.push(MeshKind::Box, unit_box());
+        // Fine enough that the painted marker's edge is within 0.1 % of a circle.
+        set.push(MeshKind::Dome, sphere_grid(32, 96, FRAC_PI_2));
+        set.push(MeshKind::Sphere, sphere_grid(48, 64, PI));
+        set.push(MeshKind::Cylinder, cylinder(64));
+        set
+    }
+
+    fn push(&mut self, kind: MeshKind, mesh: Builder) {
+        self.ranges[kind as usize] = (
+            self.indices.len() as u32,
+            mesh.indices.len() as u32,
+            self.vertices.len() as i32,
+        );
+        self.vertices.extend(mesh.vertices);
+        self.indices.extend(mesh.indices);
+    }
+}
+
+fn quad() -> Builder {
+    let mut b = Builder::new();
+    let up = [0.0, 0.0, 1.0];
+    let q = [
+        b.vertex([0.0, 0.0, 0.0], up),
+        b.vertex([1.0, 0.0, 0.0], up),
+        b.vertex([1.0, 1.0, 0.0], up),
+        b.vertex([0.0, 1.0, 0.0], up),
+    ];
+    b.quad(q[0], q[1], q[2], q[3]);
+    b
+}
+
+/// Six faces, each with its own normal.
+fn unit_box() -> Builder {
+    let mut b = Builder::new();
+    for axis in 0..3 {
+        for sign in [-1.0f64, 1.0] {
+            let mut n = [0.0; 3];
+            n[axis] = sign;
+            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+            let corner = |a: f64, c: f64| {
+                let mut p = [0.0; 3];
+                p[axis] = 0.5 * sign;
+                p[u] = a;
+                p[v] = c;
+                p
+            };
+            let i = [
+                b.vertex(corner(-0.5, -0.5), n),
+                b.vertex(corner(0.5, -0.5), n),
+                b.vertex(corner(0.5, 0.5), n),
+                b.vertex(corner(-0.5, 0.5), n),
+            ];
+            b.quad(i[0], i[1], i[2], i[3]);
+        }
+    }
+    b
+}
+
+/// A latitude–longitude grid on the unit sphere from polar angle 0 to `theta_max`.
+fn sphere_grid(rings: u32, segments: u32, theta_max: f64) -> Builder {
+    let mut b = Builder::new();
+    for i in 0..=rings {
+        let theta = theta_max * f64::from(i) / f64::from(rings);
+        for j in 0..=segments {
+            let phi = TAU * f64::from(j) / f64::from(segments);
+            let p = [
+                theta.sin() * phi.cos(),
+                theta.sin() * phi.sin(),
+                theta.cos(),
+            ];
+            b.vertex(p, p);
+        }
+    }
+    let row = segments + 1;
+    for i in 0..rings {
+        for j in 0..segments {
+            let a = i * row + j;
+            b.quad(a, a + row, a + row + 1, a + 1);
+        }
+    }
+    b
+}
+
+/// Unit radius, z in [0, 1]: side plus two caps.
+fn cylinder(segments: u32) -> Builder {
+    let mut b = Builder::new();
+    for j in 0..=segments {
+        let phi = TAU * f64::from(j) / f64::from(segments);
+        let (x, y) = (phi.cos(), phi.sin());
+        b.vertex([x, y, 0.0], [x, y, 0.0]);
+        b.vertex([x, y, 1.0], [x, y, 0.0]);
+    }
+    for j in 0..segments {
+        let a = 2 * j;
+        b.quad(a, a + 2, a + 3, a + 1);
+    }
+    for (z, nz) in [(0.0, -1.0), (1.0, 1.0)] {
+        let centre = b.vertex([0.0, 0.0, z], [0.0, 0.0, nz]);
+        let rim = b.vertices.len() as u32;
+        for j in 0..=segments {
+            let phi = TAU * f64::from(j) / f64::from(segments);
+            b.vertex([phi.cos(), phi.sin(), z], [0.0, 0.0, nz]);
+        }
+        for j in 0..segments {
+            b.indices.extend_from_slice(&[centre, rim + j, rim + j + 1]);
+        }
+    }
+    b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_cover_the_buffers_and_indices_stay_in_their_mesh() {
+        let set = MeshSet::build();
+        let mut next_index = 0;
+        let mut next_vertex = 0;
+        for (k, &(first, count, base)) in set.ranges.iter().enumerate() {
+            assert_eq!(first, next_index, "mesh {k} starts where the last ended");
+            assert_eq!(base, next_vertex, "mesh {k} base vertex");
+            assert!(count > 0 && count % 3 == 0);
+            let end_vertex = set
+                .ranges
+                .get(k + 1)
+                .map_or(set.vertices.len() as i32, |r| r.2);
+            for &i in &set.indices[first as usize..(first + count) as usize] {
+                assert!((base + i as i32) < end_vertex, "mesh {k} index {i}");
+            }
+            next_index = first + count;
+            next_vertex = end_vertex;
+        }
+        assert_eq!(next_index as usize, set.indices.len());
+    }
+
+    #[test]
+    fn normal_matrix_keeps_normals_perpendicular_under_non_uniform_scale() {
+        let m = Matrix4::new_nonuniform_scaling(&nalgebra::Vector3::new(3.0, 1.0, 0.5));
+        let inst = Instance::new(&m, [1.0; 3], Material::Dark, [0.0; 3]);
+        // A plane x + z = 1 in local space: tangent (1, 0, −1), normal (1, 0, 1).
+        let nm = inst.normal_from_local;
+        let n = [
+            nm[0][0] + nm[2][0],
+            nm[0][1] + nm[2][1],
+            nm[0][2] + nm[2][2],
+        ];
+        let t = [3.0f32, 0.0, -0.5];
+        assert!((n[0] * t[0] + n[1] * t[1] + n[2] * t[2]).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,178 @@
+//! A [`Scene`](super::Scene) as mesh instances: pool floor, walls and deck, robots, obstacles.
+
+use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+
+use super::mesh::{Instance, Material, MeshKind};
+use super::{linear_rgb, BodyKind, SceneBody, DECK_HEIGHT_M, SHELL_RGB};
+use crate::scenario::PoolBounds;
+
+/// How far the deck reaches beyond the pool, m (past any view from the altitudes we fly).
+const DECK_MARGIN_M: f64 = 200.0;
+/// Depth of the backdrop that stands for the bottomless open water, m below the surface.
+const ABYSS_DEPTH_M: f64 = 200.0;
+/// Half-size of that backdrop, m.
+const ABYSS_HALF_SIZE_M: f64 = 1000.0;
+
+/// Instances grouped by scene pipeline (`Material::part`), then by mesh in `MeshKind` order.
+#[derive(Debug, Default)]
+pub(crate) struct Batches(pub [[Vec<Instance>; 5]; 3]);
+
+impl Batches {
+    /// Empties every batch, keeping the allocations.
+    pub fn clear(&mut self) {
+        self.0.iter_mut().flatten().for_each(Vec::clear);
+    }
+
+    fn push(
+        &mut self,
+        mesh: MeshKind,
+        world_from_local: &Matrix4<f64>,
+        albedo: [f64; 3],
+        material: Material,
+        marker: [f64; 3],
+    ) {
+        self.0[material.part()][mesh as usize].push(Instance::new(
+            world_from_local,
+            albedo,
+            material,
+            marker,
+        ));
+    }
+}
+
+fn translation(x: f64, y: f64, z: f64) -> Matrix4<f64> {
+    Translation3::new(x, y, z).to_homogeneous()
+}
+
+fn scaling(x: f64, y: f64, z: f64) -> Matrix4<f64> {
+    Matrix4::new_nonuniform_scaling(&Vector3::new(x, y, z))
+}
+
+fn about_z(angle_rad: f64) -> Matrix4<f64> {
+    Rotation3::from_axis_angle(&Vector3::z_axis(), angle_rad).to_homogeneous()
+}
+
+/// Floor, walls and deck of `pool` (origin at its south-west floor corner in plan).
+pub(crate) fn push_pool(batches: &mut Batches, pool: &PoolBounds) {
+    let (l, w, d) = (pool.length_m, pool.width_m, pool.depth_m);
+    let white = [1.0; 3];
+    batches.push(
+        MeshKind::Quad,
+        &(translation(0.0, 0.0, -d) * scaling(l, w, 1.0)),
+        white,
+        Material::Tiles,
+        [0.0; 3],
+    );
+    // Walls: tiled slabs outside the water, their tops just under the deck.
+    let (th, top) = (0.12, DECK_HEIGHT_M - 0.002);
+    let (zc, zh) = ((top - d) / 2.0, top + d);
+    for (centre, size) in [
+        ([-th / 2.0, w / 2.0], [th, w + 2.0 * th]),
+        ([l + th / 2.0, w / 2.0], [th, w + 2.0 * th]),
+        ([l / 2.0, -th / 2.0], [l + 2.0 * th, th]),
+        ([l / 2.0, w + th / 2.0], [l + 2.0 * th, th]),
+    ] {
+        batches.push(
+            MeshKind::Box,
+            &(translation(centre[0], centre[1], zc) * scaling(size[0], size[1], zh)),
+            white,
+            Material::Tiles,
+            [0.0; 3],
+        );
+    }
+    let concrete = linear_rgb([178, 172, 162]);
+    let m = DECK_MARGIN_M;
+    for (x0, y0, sx, sy) in [
+        (-m, -m, l + 2.0 * m, m),
+        (-m, w, l + 2.0 * m, m),
+        (-m, 0.0, m, w),
+        (l, 0.0, m, w),
+    ] {
+        batches.push(
+            MeshKind::Quad,
+            &(translation(x0, y0, DECK_HEIGHT_M) * scaling(sx, sy, 1.0)),
+            concrete,
+            Material::Deck,
+            [0.0; 3],
+        );
+    }
+}
+
+/// Open water: a dark plane deep below `centre_xy_m`, which the water's attenuation turns into
+/// its own veiling colour (and which gives every pixel a fragment, so noise and glare reach it).
+pub(crate) fn push_abyss(batches: &mut Batches, centre_xy_m: [f64; 2]) {
+    let h = ABYSS_HALF_SIZE_M;
+    batches.push(
+        MeshKind::Quad,
+        &(translation(centre_xy_m[0] - h, centre_xy_m[1] - h, -ABYSS_DEPTH_M)
+            * scaling(2.0 * h, 2.0 * h, 1.0)),
+        linear_rgb([8, 30, 52]),
+        Material::Abyss,
+        [0.0; 3],
+    );
+}
+
+/// One robot or obstacle.
+pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
+    let p = body.position_m;
+    let r = body.radius_m.max(1e-4);
+    let at = translation(p.x, p.y, p.z);
+    match body.kind {
+        BodyKind::Robot => {
+            batches.push(
+                MeshKind::Dome,
+                &(at * about_z(body.yaw_rad) * scaling(r, r, r)),
+                linear_rgb(SHELL_RGB),
+                Material::Shell,
+                linear_rgb(body.marker_rgb),
+            );
+            // The X-shaped vector drive: four legs 90° apart, 45° off the heading, each
+            // ending in a water-jet pod that shows beyond the shell from above.
+            let dark = linear_rgb([22, 22, 24]);
+            let tilt =
+                Rotation3::from_axis_angle(&Vector3::y_axis(), 20f64.to_radians()).to_homogeneous();
+            for k in 0..4 {
+                let turn = at * about_z(body.yaw_rad + FRAC_PI_4 + f64::from(k) * FRAC_PI_2);
+                batches.push(
+                    MeshKind::Box,
+                    &(turn
+                        * translation(0.72 * r, 0.0, -0.22 * r)
+                        * tilt
+                        * scaling(0.95 * r, 0.16 * r, 0.1 * r)),
+                    dark,
+                    Material::Dark,
+                    [0.0; 3],
+                );
+                batches.push(
+                    MeshKind::Cylinder,
+                    &(turn
+                        * translation(1.18 * r, 0.0, -0.5 * r)
+                        * scaling(0.13 * r, 0.13 * r, 0.34 * r)),
+                    dark,
+                    Material::Dark,
+                    [0.0; 3],
+                );
+            }
+        }
+        BodyKind::Obstacle => {
+            let paint = linear_rgb(body.marker_rgb);
+            match body.height_m {
+                Some(h) if h > 0.0 => batches.push(
+                    MeshKind::Cylinder,
+                    &(translation(p.x, p.y, p.z - h / 2.0) * scaling(r, r, h)),
+                    paint,
+                    Material::Obstacle,
+                    [0.0; 3],
+                ),
+                _ => batches.push(
+                    MeshKind::Sphere,
+                    &(at * scaling(r, r, r)),
+                    paint,
+                    Material::Obstacle,
+                    [0.0; 3],
+                ),
+            }
+        }
+    }
+}
