@@ -4,8 +4,8 @@
 // light, with the water's animated caustics and Beer–Lambert attenuation per channel along the
 // light (down) and the line of sight (up), plus the water's veiling light.
 // Finish (in fs_scene when the lens is a pinhole, else in fs_post after resampling the scene
-// through the radial distortion): the sun's glare on the wavy surface, tone mapping and
-// seeded sensor noise, written to the 8-bit sRGB image that is read back.
+// through the radial distortion): the sun's glare on the wavy surface, tone mapping to sRGB and
+// seeded sensor noise, written to the 8-bit image that is read back.
 //
 // Effects and the part of the scene a pipeline draws switch with pipeline-overridable
 // constants, so a software rasterizer (llvmpipe runs both sides of every branch) pays only for
@@ -103,14 +103,10 @@ fn tone(c: vec3<f32>) -> vec3<f32> {
     return select(c, soft, c > vec3<f32>(knee));
 }
 
-// Sum of eight 16-bit uniforms → approximately standard normal (Irwin–Hall, rescaled).
-fn normal8(a: vec2<u32>, b: vec2<u32>) -> f32 {
-    let v = vec4<u32>(a.x, a.y, b.x, b.y);
-    let lo = vec4<f32>(v & vec4<u32>(0xffffu));
-    let hi = vec4<f32>(v >> vec4<u32>(16u));
-    let sum = dot(lo + hi, vec4<f32>(1.0 / 65536.0));
-    // Eight uniforms: mean 4, variance 8/12.
-    return (sum - 4.0) * 1.2247449;
+// Sum of the four bytes of a hash as uniforms → approximately standard normal (Irwin–Hall,
+// rescaled: mean 2, variance 4/12).
+fn normal4(h: u32) -> f32 {
+    return (dot(unpack4x8unorm(h), vec4<f32>(1.0)) - 2.0) * 1.7320508;
 }
 
 fn wave_slope(w: vec4<f32>, xy: vec2<f32>) -> vec2<f32> {
@@ -139,22 +135,28 @@ fn glare(xu: vec2<f32>) -> f32 {
     return frame.water.w * over_water * (0.35 * c64 + 0.65 * c256 * c256 * c256);
 }
 
-// Linear light → the camera's value at framebuffer pixel `pixel` (ray through `xu`), still
-// linear: the sRGB target encodes it. The noise is shot-noise-like, σ ∝ √light in linear light,
-// which the sRGB curve turns into a nearly constant σ ≈ noise_std of full scale.
+// Linear → sRGB transfer (IEC 61966-2-1) to within 0.4 grey levels: its linear toe, then a
+// blend of x^(1/2), x^(1/4), x^(1/8) fitted to the power curve (square roots are cheap on a
+// software rasterizer; pow, and llvmpipe's own sRGB target encoding, are not).
+fn srgb(c: vec3<f32>) -> vec3<f32> {
+    let s1 = sqrt(c);
+    let s2 = sqrt(s1);
+    let s3 = sqrt(s2);
+    let curve = 0.585122381 * s1 + 0.783140355 * s2 - 0.368262736 * s3;
+    return select(curve, 12.92 * c, c <= vec3<f32>(0.0031308));
+}
+
+// Linear light → the camera's 8-bit value at framebuffer pixel `pixel` (ray through `xu`).
 fn finish(linear: vec3<f32>, pixel: vec2<f32>, xu: vec2<f32>, over_water: bool) -> vec4<f32> {
     var colour = linear;
     if GLARE && over_water {
         colour += vec3<f32>(glare(xu));
     }
-    var out = tone(colour);
+    var out = srgb(clamp(tone(colour), vec3<f32>(0.0), vec3<f32>(1.0)));
     if NOISE {
         let p = vec2<u32>(pixel);
-        let h1 = pcg4d(vec4<u32>(p.x, p.y, frame.seed.x, frame.seed.y));
-        let h2 = pcg4d(h1 ^ vec4<u32>(0x9e3779b9u, 0x7f4a7c15u, 0x85ebca6bu, 0xc2b2ae35u));
-        let h3 = pcg4d(h2 ^ vec4<u32>(0x27d4eb2fu, 0x165667b1u, 0xd3a2646cu, 0xfd7046c5u));
-        let g = vec3<f32>(normal8(h1.xy, h1.zw), normal8(h2.xy, h2.zw), normal8(h3.xy, h3.zw));
-        out += (2.2 * frame.noise.x) * sqrt(max(out, vec3<f32>(0.0)) + 0.002) * g;
+        let h = pcg4d(vec4<u32>(p.x, p.y, frame.seed.x, frame.seed.y));
+        out += frame.noise.x * vec3<f32>(normal4(h.x), normal4(h.y), normal4(h.z));
     }
     return vec4<f32>(clamp(out, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
 }
@@ -184,8 +186,9 @@ struct VertexOut {
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) local: vec3<f32>,
-    @location(3) albedo: vec4<f32>,
-    @location(4) marker: vec4<f32>,
+    // Constant per instance: flat (no interpolation cost).
+    @location(3) @interpolate(flat, either) albedo: vec4<f32>,
+    @location(4) @interpolate(flat, either) marker: vec4<f32>,
 };
 
 @vertex

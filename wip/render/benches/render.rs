@@ -31,10 +31,42 @@ fn bodies() -> Vec<SceneBody> {
         marker_rgb: rgb,
     };
     vec![
-        body(BodyKind::Robot, 1.10, 1.62, -0.30, 0.15, None, marker_rgb(0)),
-        body(BodyKind::Robot, 1.20, 0.70, -0.55, 0.15, None, marker_rgb(1)),
-        body(BodyKind::Obstacle, 1.75, 1.17, -0.40, 0.15, None, OBSTACLE_RGB),
-        body(BodyKind::Obstacle, 2.60, 0.45, -0.50, 0.08, Some(0.6), OBSTACLE_RGB),
+        body(
+            BodyKind::Robot,
+            1.10,
+            1.62,
+            -0.30,
+            0.15,
+            None,
+            marker_rgb(0),
+        ),
+        body(
+            BodyKind::Robot,
+            1.20,
+            0.70,
+            -0.55,
+            0.15,
+            None,
+            marker_rgb(1),
+        ),
+        body(
+            BodyKind::Obstacle,
+            1.75,
+            1.17,
+            -0.40,
+            0.15,
+            None,
+            OBSTACLE_RGB,
+        ),
+        body(
+            BodyKind::Obstacle,
+            2.60,
+            0.45,
+            -0.50,
+            0.08,
+            Some(0.6),
+            OBSTACLE_RGB,
+        ),
     ]
 }
 
@@ -46,7 +78,12 @@ fn cpu_s() -> f64 {
     let fields: Vec<&str> = stat
         .rsplit_once(") ")
         .map_or(Vec::new(), |(_, rest)| rest.split(' ').collect());
-    let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    let ticks = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|f| f.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
     // utime and stime, in clock ticks of 1/100 s on Linux.
     (ticks(11) + ticks(12)) / 100.0
 }
@@ -120,7 +157,10 @@ fn main() {
         renderers.push((case, r));
     }
 
-    println!("\n{:<24} {:>10} {:>12} {:>14}", "case", "frames/s", "ms/frame", "CPU ms/frame");
+    println!(
+        "\n{:<24} {:>10} {:>12} {:>14}",
+        "case", "frames/s", "ms/frame", "CPU ms/frame"
+    );
     for (case, r) in &mut renderers {
         let nominal = CameraModel::nominal(&case.config, Some(&POOL));
         let n = 40u64;

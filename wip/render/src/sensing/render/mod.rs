@@ -48,8 +48,8 @@ const NEAR_M: f64 = 0.05;
 const FAR_M: f64 = 500.0;
 const SKY_IRRADIANCE: f64 = 0.35;
 const SUN_IRRADIANCE: f64 = 0.85;
-/// The camera image: the shader writes linear light, the target encodes sRGB.
-const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+/// The camera image: 8-bit sRGB values, encoded by the shader.
+const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 /// Size of the caustic cell texture, texels per side.
 const CAUSTIC_TEXELS: usize = 512;
 /// Cells per side of the caustic texture (camera.wgsl's CAUSTIC_CELLS).
@@ -280,6 +280,12 @@ pub struct Renderer {
     caustic_salt: u32,
     caustic_offset_m: [f64; 2],
 }
+
+// The caller may move the renderer to a worker thread.
+const _: fn() = || {
+    fn send<T: Send>() {}
+    send::<Renderer>();
+};
 
 impl std::fmt::Debug for Renderer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -1321,12 +1327,20 @@ mod tests {
 
     #[test]
     fn bad_configs_are_errors_not_panics() {
-        let mut c = CameraConfig::default();
-        c.width_px = 0;
-        assert!(matches!(check_config(&c), Err(RenderError::Config(_))));
-        let mut c = CameraConfig::default();
-        c.attenuation_per_m[1] = f64::NAN;
-        assert!(matches!(check_config(&c), Err(RenderError::Config(_))));
+        let narrow = CameraConfig {
+            width_px: 0,
+            ..CameraConfig::default()
+        };
+        assert!(matches!(check_config(&narrow), Err(RenderError::Config(_))));
+        let murky = CameraConfig {
+            attenuation_per_m: [0.3, f64::NAN, 0.1],
+            ..CameraConfig::default()
+        };
+        assert!(matches!(check_config(&murky), Err(RenderError::Config(_))));
+        assert!(matches!(
+            Renderer::new(&narrow, 0),
+            Err(RenderError::Config(_))
+        ));
         assert!(check_config(&CameraConfig::default()).is_ok());
     }
 
