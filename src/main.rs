@@ -592,6 +592,15 @@ fn print_summary(s: &shoal::run::RunSummary, out_dir: &std::path::Path) {
             );
         }
     }
+    if let Some(t) = &s.tracker {
+        println!(
+            "  camera       {} frames, tracker recall {:.1} %, rmse {:.1} mm, {} id switches",
+            t.frames,
+            100.0 * t.recall,
+            1000.0 * t.rmse_m,
+            t.id_switches
+        );
+    }
     for p in &s.pairs {
         println!(
             "  {:<12} {:<12} min distance {:.3} m at {:.1} s, clearance {:.3} m, contacts {}",
