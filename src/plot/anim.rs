@@ -20,12 +20,7 @@ const FPS: u32 = 10;
 const MAX_FRAMES: usize = 150;
 
 fn circle(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
-    (0..=32)
-        .map(|k| {
-            let a = std::f64::consts::TAU * k as f64 / 32.0;
-            (c.0 + r * a.cos(), c.1 + r * a.sin())
-        })
-        .collect()
+    super::figures::circle_polygon(c, r, 32)
 }
 
 fn draw_frame(data: &RunData, k: usize, buf: &mut [u8]) -> Result<(), String> {

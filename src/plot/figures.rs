@@ -99,9 +99,14 @@ pub(crate) fn desired_paths(data: &RunData) -> Vec<Vec<(f64, f64)>> {
 }
 
 fn circle_pts(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
-    (0..=48)
+    circle_polygon(c, r, 48)
+}
+
+/// A closed polygon of `segments` sides approximating the circle of radius `r` about `c`.
+pub(crate) fn circle_polygon(c: (f64, f64), r: f64, segments: u32) -> Vec<(f64, f64)> {
+    (0..=segments)
         .map(|k| {
-            let a = std::f64::consts::TAU * k as f64 / 48.0;
+            let a = std::f64::consts::TAU * k as f64 / segments as f64;
             (c.0 + r * a.cos(), c.1 + r * a.sin())
         })
         .collect()
