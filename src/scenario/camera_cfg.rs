@@ -1,9 +1,10 @@
-//! The `[sensing.camera]` block: the overhead UAV camera (SPEC §7). The camera work fills in
-//! the water and sensor effects.
+//! The `[sensing.camera]` block: the overhead UAV camera (SPEC §7): where it is, and the water
+//! and sensor effects its renderer draws. Every random effect is driven by the scenario seed.
 
 use serde::{Deserialize, Serialize};
 
-/// The overhead camera: where it is, what it sees, how often.
+/// The overhead camera: where it is, what it sees, how often, and what the water and the sensor
+/// do to the picture.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
@@ -19,6 +20,38 @@ pub struct CameraConfig {
     pub height_px: u32,
     /// Frame rate, Hz (10); independent of the control rate.
     pub rate_hz: f64,
+    /// Beer–Lambert attenuation coefficient of the water per channel (r, g, b), 1/m
+    /// ([0.35, 0.06, 0.035], clear pool water); zeros turn attenuation and haze off.
+    pub attenuation_per_m: [f64; 3],
+    /// Colour of the water's in-scattered (veiling) light, linear rgb in 0…1 ([0.03, 0.30, 0.40]).
+    pub water_rgb: [f64; 3],
+    /// Strength of the animated caustics on the floor and the bodies, fraction of the sunlight (0.6);
+    /// 0 turns them off.
+    pub caustics_strength: f64,
+    /// Size of one caustic cell on the floor, m (0.35).
+    pub caustics_scale_m: f64,
+    /// How fast the caustic pattern changes, rad/s of its phase (1.2).
+    pub caustics_speed_radps: f64,
+    /// Strength of the sun's glare on the water surface, fraction of full scale (0.35); 0 turns it off.
+    pub glare_strength: f64,
+    /// Elevation of the sun above the horizon, deg (72); lights the scene and places the glare.
+    pub sun_elevation_deg: f64,
+    /// Azimuth of the sun, deg counter-clockwise from +x (130).
+    pub sun_azimuth_deg: f64,
+    /// Standard deviation of the sensor noise per channel, fraction of full scale (0.012, about
+    /// 3 grey levels); 0 turns it off.
+    pub noise_std: f64,
+    /// Radial lens distortion k1 (0: off). With distortion on, `CameraModel::pixel_from_world`
+    /// gives the undistorted pixel; `render::distort_pixel` maps it onto the image.
+    pub lens_k1: f64,
+    /// Radial lens distortion k2 (0: off).
+    pub lens_k2: f64,
+    /// UAV hover drift: standard deviation of the camera's position offset per axis, m (0: off;
+    /// 0.02 is a steady drone).
+    pub jitter_position_m: f64,
+    /// UAV hover drift: standard deviation of the camera's roll, pitch and yaw, deg (0: off;
+    /// 0.5 is a steady drone).
+    pub jitter_angle_deg: f64,
 }
 
 impl Default for CameraConfig {
@@ -30,6 +63,37 @@ impl Default for CameraConfig {
             width_px: 1024,
             height_px: 1024,
             rate_hz: 10.0,
+            attenuation_per_m: [0.35, 0.06, 0.035],
+            water_rgb: [0.03, 0.30, 0.40],
+            caustics_strength: 0.6,
+            caustics_scale_m: 0.35,
+            caustics_speed_radps: 1.2,
+            glare_strength: 0.35,
+            sun_elevation_deg: 72.0,
+            sun_azimuth_deg: 130.0,
+            noise_std: 0.012,
+            lens_k1: 0.0,
+            lens_k2: 0.0,
+            jitter_position_m: 0.0,
+            jitter_angle_deg: 0.0,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// The same camera with every water and sensor effect off: a clean pinhole picture under
+    /// plain sunlight (geometry tests, ground truth for the tracker).
+    pub fn without_effects(&self) -> Self {
+        Self {
+            attenuation_per_m: [0.0; 3],
+            caustics_strength: 0.0,
+            glare_strength: 0.0,
+            noise_std: 0.0,
+            lens_k1: 0.0,
+            lens_k2: 0.0,
+            jitter_position_m: 0.0,
+            jitter_angle_deg: 0.0,
+            ..self.clone()
         }
     }
 }

@@ -20,12 +20,14 @@
 mod camera;
 mod estimator;
 mod noisy;
+pub mod render;
 pub mod synthetic;
 mod vision;
 
 pub use camera::CameraModel;
 pub use estimator::{wrap_angle, DepthFilter, FilterParams, TrackFilter, UpdateOutcome};
 pub use noisy::NoisySensor;
+pub use render::{marker_rgb, BodyKind, RenderError, Renderer, Scene, SceneBody};
 pub use vision::{Appearance, Detection, DetectionStatus, RejectReason, Target, Tracker};
 
 use image::RgbImage;

@@ -8,5 +8,6 @@ mod mcap;
 mod paper;
 mod physics;
 mod plot;
+mod render;
 mod scenario;
 mod sensing;
