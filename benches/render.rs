@@ -29,6 +29,7 @@ fn bodies() -> Vec<SceneBody> {
         radius_m: r,
         height_m,
         marker_rgb: rgb,
+        marker_radius_m: 0.086,
     };
     vec![
         body(

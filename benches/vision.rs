@@ -73,6 +73,8 @@ fn targets(f: &Frame, lost: bool) -> Vec<Target> {
             predicted_m: Vector2::new(p.x + 0.01, p.y),
             search_radius_m: 0.03,
             lost,
+            outline_radius_m: *r,
+            top_z_m: p.z,
         })
         .collect()
 }

@@ -43,7 +43,7 @@ struct Frame {
     caustics: vec4<f32>,
     // x: length, y: width, z: depth, m; w: 1 for a pool, 0 for open water.
     pool: vec4<f32>,
-    // x: cos of the marker's half-angle; y: tile texture period, m; zw: caustic offset, m.
+    // x: unused; y: tile texture period, m; zw: caustic offset, m.
     misc: vec4<f32>,
     // Surface waves: xy wave vector, rad/m; z: slope amplitude; w: phase now, rad.
     wave0: vec4<f32>,
@@ -270,12 +270,13 @@ fn shade(in: VertexOut) -> vec3<f32> {
         let material = u32(round(in.albedo.w));
         if material == MATERIAL_SHELL {
             // The marker is painted (matte) on the dome's top; the rest is glossy plastic.
-            let on_marker = normalize(in.local).z > frame.misc.x;
+            let on_marker = normalize(in.local).z > in.marker.w;
             albedo = select(in.albedo.rgb, in.marker.rgb, on_marker);
             spec = select(0.6, 0.0, on_marker);
             shininess = 60.0;
         } else if material == MATERIAL_OBSTACLE {
-            spec = 0.35;
+            // Matte rubber: a faint highlight, so the ball stays dark for the tracker.
+            spec = 0.12;
             shininess = 40.0;
         } else if material != MATERIAL_ABYSS {
             spec = 0.1;

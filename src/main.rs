@@ -48,6 +48,32 @@ enum Command {
         /// Do not write plots/, run.gif and report.html after the run.
         #[arg(long)]
         no_plots: bool,
+        /// Also write every K-th camera frame with its labels into frames/ (PNG, COCO, YOLO,
+        /// ground truth); runs not in camera mode start the scenario's camera for it.
+        #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+        frames_every: Option<u64>,
+    },
+    /// Write a synthetic camera dataset: PNG frames with COCO, YOLO and ground-truth labels.
+    ///
+    /// Simulates the scenario and keeps every K-th frame of its camera (`[sensing.camera]`).
+    Frames {
+        /// Scenario file (TOML).
+        file: PathBuf,
+        /// Output folder (images/, labels/, gt/, coco.json).
+        #[arg(long)]
+        out: PathBuf,
+        /// Stop after N frames (default: the whole run).
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+        count: Option<u64>,
+        /// Keep every K-th camera frame.
+        #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+        every: u64,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override a field: path.to.field=value (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<Override>,
     },
     /// Plot a run's output folder: plots/ (PNG, SVG), run.gif and report.html.
     Plot {
@@ -105,6 +131,44 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Validate { files, set } => validate(&files, &set),
         Command::Check(args) => check(args, cli.quiet),
+        Command::Frames {
+            file,
+            out,
+            count,
+            every,
+            seed,
+            set,
+        } => {
+            let scenario = match load(&file, seed, &set) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_BAD_INPUT);
+                }
+            };
+            let interrupt = Arc::new(AtomicBool::new(false));
+            let flag = Arc::clone(&interrupt);
+            let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+            let count = count.map(|n| usize::try_from(n).unwrap_or(usize::MAX));
+            match shoal::run::write_frame_dataset(&scenario, &out, every, count, Some(interrupt)) {
+                Ok(s) => {
+                    if !cli.quiet {
+                        println!(
+                            "wrote {} frames (to t = {:.2} s, {}) into {}",
+                            s.frames,
+                            s.sim_time_s,
+                            s.renderer,
+                            out.display()
+                        );
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {}: {e}", file.display());
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Plot { dir } => match shoal::plot::plot_run(&dir) {
             Ok(files) => {
                 if !cli.quiet {
@@ -129,6 +193,7 @@ fn main() -> ExitCode {
             dump_qp,
             mcap,
             no_plots,
+            frames_every,
         } => {
             let scenario = match load(&file, seed, &set) {
                 Ok(s) => s,
@@ -151,7 +216,13 @@ fn main() -> ExitCode {
                 );
                 return ExitCode::from(EXIT_BAD_INPUT);
             }
-            match run(&scenario, out, cli.quiet, &dump_qp, mcap, !no_plots) {
+            let outputs = Outputs {
+                dump_qp,
+                mcap,
+                plots: !no_plots,
+                frames_every,
+            };
+            match run(&scenario, out, cli.quiet, &outputs) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -178,7 +249,11 @@ fn init_logging(quiet: bool, verbose: u8) {
         .try_init();
 }
 
-fn load(file: &PathBuf, seed: Option<u64>, set: &[Override]) -> Result<Scenario, ScenarioError> {
+fn load(
+    file: &std::path::Path,
+    seed: Option<u64>,
+    set: &[Override],
+) -> Result<Scenario, ScenarioError> {
     let mut overrides = set.to_vec();
     if let Some(seed) = seed {
         overrides.push(Override {
@@ -314,18 +389,27 @@ fn progress_bar(quiet: bool, len: u64, name: &str) -> Option<indicatif::Progress
     Some(bar)
 }
 
+/// What `shoal run` writes besides the summary and the trajectory.
+struct Outputs {
+    dump_qp: Vec<shoal::run::QpDumpRequest>,
+    mcap: bool,
+    plots: bool,
+    frames_every: Option<u64>,
+}
+
 fn run_options(
     bar: Option<&indicatif::ProgressBar>,
     interrupt: &Arc<AtomicBool>,
-    dump_qp: &[shoal::run::QpDumpRequest],
+    outputs: &Outputs,
 ) -> shoal::run::RunOptions {
     let progress: Option<Box<dyn FnMut(u64, u64)>> = bar.cloned().map(|b| {
         Box::new(move |done: u64, _total: u64| b.set_position(done)) as Box<dyn FnMut(u64, u64)>
     });
     shoal::run::RunOptions {
-        dump_qp: dump_qp.to_vec(),
+        dump_qp: outputs.dump_qp.clone(),
         interrupt: Some(Arc::clone(interrupt)),
         progress,
+        frames_every: outputs.frames_every,
     }
 }
 
@@ -333,9 +417,7 @@ fn run(
     scenario: &Scenario,
     out: Option<PathBuf>,
     quiet: bool,
-    dump_qp: &[shoal::run::QpDumpRequest],
-    mcap: bool,
-    plots: bool,
+    outputs: &Outputs,
 ) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
     let interrupt = Arc::new(AtomicBool::new(false));
@@ -351,7 +433,7 @@ fn run(
                 indicatif::ProgressBar::finish_and_clear(&b);
             }
             let bar = progress_bar(quiet, scenario.control_steps(), name);
-            let options = run_options(bar.as_ref(), &interrupt, dump_qp);
+            let options = run_options(bar.as_ref(), &interrupt, outputs);
             bars.extend(bar);
             options
         })
@@ -359,7 +441,7 @@ fn run(
         for b in bars {
             b.finish_and_clear();
         }
-        if mcap {
+        if outputs.mcap {
             // One log per variant folder (those holding a trajectory).
             let mut dirs: Vec<PathBuf> = std::fs::read_dir(&out_dir)
                 .into_iter()
@@ -375,7 +457,7 @@ fn run(
         if !quiet {
             print_variants(&combined, &out_dir);
         }
-        if plots {
+        if outputs.plots {
             make_plots(&out_dir, quiet);
         }
         return Ok(if combined.complete {
@@ -388,19 +470,19 @@ fn run(
     let summary = shoal::run::run_scenario(
         scenario,
         &out_dir,
-        run_options(bar.as_ref(), &interrupt, dump_qp),
+        run_options(bar.as_ref(), &interrupt, outputs),
     )
     .with_context(|| format!("running {}", scenario.name))?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    if mcap {
+    if outputs.mcap {
         write_mcap_or_warn(&out_dir, quiet);
     }
     if !quiet {
         print_summary(&summary, &out_dir);
     }
-    if plots {
+    if outputs.plots {
         make_plots(&out_dir, quiet);
     }
     Ok(if summary.complete {
@@ -599,6 +681,15 @@ fn print_summary(s: &shoal::run::RunSummary, out_dir: &std::path::Path) {
             100.0 * t.recall,
             1000.0 * t.rmse_m,
             t.id_switches
+        );
+    }
+    if let Some(r) = &s.camera_renderer {
+        println!("  frames by    {r}");
+    }
+    if let Some(n) = s.frames_written {
+        println!(
+            "  frames       {n} written to {}",
+            out_dir.join("frames").display()
         );
     }
     for p in &s.pairs {

@@ -9,18 +9,22 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::frames::FrameDataset;
 use crate::metrics::{PairSummary, RobotSummary};
 use crate::output::{self, OutputError, TrajectoryRow, TrajectoryWriter};
 use crate::scenario::Scenario;
-use crate::sim::{Simulation, StepRecord};
-use crate::world::WorldError;
+use crate::sim::SimError;
+use crate::sim::{CapturedFrame, Simulation, StepRecord};
 
 /// Why a run could not be carried out.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The world could not be built from the scenario.
-    #[error("cannot build the world: {0}")]
-    World(#[from] WorldError),
+    /// The simulation could not be set up (the world, or the camera's renderer).
+    #[error("{0}")]
+    Setup(#[from] SimError),
+    /// The camera failed while drawing a frame.
+    #[error("{0}")]
+    Camera(String),
     /// Outputs could not be written.
     #[error("cannot write outputs: {0}")]
     Output(#[from] OutputError),
@@ -86,6 +90,12 @@ pub struct RunSummary {
     /// The vision tracker against ground truth (camera runs only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tracker: Option<crate::sim::TrackerStats>,
+    /// What drew the camera frames (`wgpu: <adapter>` or `raycast (CPU)`), if any were drawn.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera_renderer: Option<String>,
+    /// Camera frames written to `frames/` (`--frames-every`), if asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frames_written: Option<usize>,
 }
 
 /// A request to write the QP robot `robot` solved at control step `step` (0-based).
@@ -140,6 +150,8 @@ pub struct RunOptions {
     pub interrupt: Option<Arc<AtomicBool>>,
     /// Called after each control step with (steps done, steps in all).
     pub progress: Option<Box<dyn FnMut(u64, u64)>>,
+    /// Write every k-th camera frame with its labels into `frames/` (see [`FrameDataset`]).
+    pub frames_every: Option<u64>,
 }
 
 /// Simulate `scenario` and write its outputs into `out_dir`; returns the final summary.
@@ -178,6 +190,13 @@ pub fn run_scenario(
     )?;
     let summary_path = out_dir.join("summary.json");
     let mut sim = Simulation::new(scenario)?;
+    let mut frames = match options.frames_every {
+        Some(k) => {
+            sim.record_frames(k)?;
+            Some(FrameDataset::create(&out_dir.join("frames"))?)
+        }
+        None => None,
+    };
     tracing::info!(
         scenario = %scenario.name,
         seed = scenario.seed,
@@ -217,6 +236,17 @@ pub fn run_scenario(
         }
         let k = sim.control_steps_done();
         let record = sim.step();
+        if let Some(fault) = sim.fault() {
+            stop = Some((RunStatus::Failed, fault.to_string()));
+            break;
+        }
+        if let Some(ds) = frames.as_mut() {
+            if let Err(e) = write_frames(ds, sim.take_frames()) {
+                tracing::error!(error = %e, "cannot write a camera frame; stopping the run");
+                stop = Some((RunStatus::Failed, e.to_string()));
+                break;
+            }
+        }
         for (i, step, id) in &dumps {
             if *step == k {
                 let path = out_dir.join(format!("qp_{id}_{k}.json"));
@@ -247,7 +277,8 @@ pub fn run_scenario(
         Some((s, r)) => (s, Some(r)),
         None => (RunStatus::Complete, None),
     };
-    let summary = summarize(&sim, status, reason, wall_s);
+    let mut summary = summarize(&sim, status, reason, wall_s);
+    summary.frames_written = frames.as_ref().map(FrameDataset::frames);
     tracing::info!(
         scenario = %scenario.name,
         status = ?summary.status,
@@ -261,6 +292,62 @@ pub fn run_scenario(
     output::write_json(&summary_path, &summary)?;
     finish?;
     Ok(summary)
+}
+
+fn write_frames(ds: &mut FrameDataset, frames: Vec<CapturedFrame>) -> Result<(), OutputError> {
+    for f in frames {
+        ds.add_frame(f.index, f.t_s, &f.image, &f.camera, &f.bodies)?;
+    }
+    Ok(())
+}
+
+/// What [`write_frame_dataset`] did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FramesSummary {
+    /// Frames written.
+    pub frames: usize,
+    /// Simulated time when the last one was taken, s.
+    pub sim_time_s: f64,
+    /// What drew them (`wgpu: <adapter>` or `raycast (CPU)`).
+    pub renderer: String,
+}
+
+/// Simulate `scenario` (its controllers, sensing and all) and write every `every`-th camera
+/// frame with its labels into `out_dir` (a [`FrameDataset`]), stopping after `count` frames if
+/// given, at the end of the run otherwise. Nothing else is written.
+pub fn write_frame_dataset(
+    scenario: &Scenario,
+    out_dir: &Path,
+    every: u64,
+    count: Option<usize>,
+    interrupt: Option<Arc<AtomicBool>>,
+) -> Result<FramesSummary, RunError> {
+    let mut sim = Simulation::new(scenario)?;
+    sim.record_frames(every)?;
+    let mut ds = FrameDataset::create(out_dir)?;
+    let limit = count.unwrap_or(usize::MAX);
+    let mut last_t_s = 0.0;
+    while !sim.finished() && ds.frames() < limit {
+        if interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst)) {
+            break;
+        }
+        sim.step();
+        if let Some(fault) = sim.fault() {
+            return Err(RunError::Camera(fault.to_string()));
+        }
+        for f in sim.take_frames() {
+            if ds.frames() >= limit {
+                break;
+            }
+            last_t_s = f.t_s;
+            ds.add_frame(f.index, f.t_s, &f.image, &f.camera, &f.bodies)?;
+        }
+    }
+    Ok(FramesSummary {
+        frames: ds.frames(),
+        sim_time_s: last_t_s,
+        renderer: sim.frame_source().unwrap_or_default(),
+    })
 }
 
 fn write_rows(
@@ -327,6 +414,8 @@ fn summarize(
         robots: m.robot_summaries(),
         pairs: m.pair_summaries(),
         tracker: sim.tracker_stats(),
+        camera_renderer: sim.frame_source(),
+        frames_written: None,
     }
 }
 

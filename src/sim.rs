@@ -15,8 +15,9 @@
 //!   camera    (world truth, when a frame is due) => frame => tracker fixes => filters
 //! ```
 //!
-//! In `camera` mode the frames come from the CPU ray caster of [`crate::sensing::synthetic`]
-//! (the wgpu renderer is not wired into the loop yet); the controller sees the filters' estimates.
+//! In `camera` mode the frames come from the [`FrameSource`] the scenario picks (the wgpu
+//! renderer, or the CPU ray caster) and the controller sees only the filters' estimates. Any run
+//! can also keep its frames with their ground truth ([`Simulation::record_frames`]).
 
 use nalgebra::Vector3;
 
@@ -25,18 +26,41 @@ use crate::control::{
     build_controller, sanitize, BodyEstimate, Command, ControlInput, ControlStatus, Controller,
 };
 use crate::currents::{CurrentField, WakeSource};
+use crate::frames::{LabelBody, LabelShape, CATEGORY_OBSTACLE, CATEGORY_ROBOT};
 use crate::metrics::{Metrics, PairKindLabel};
 use crate::planning::Reference;
-use crate::scenario::Scenario;
 use crate::scenario::SensingMode;
-use crate::sensing::synthetic::{
-    draw_frame, SceneBody as SyntheticBody, SceneBodyKind, SceneStyle,
+use crate::scenario::{ObstacleShape, Scenario};
+use crate::sensing::{
+    scene_bodies, CameraModel, Estimates, FrameSource, ObservationStatus, RenderError, Sensing,
 };
-use crate::sensing::{CameraModel, Estimates, ObservationStatus, Sensing};
 use crate::world::{BodyState, PairKind, World, WorldError};
 
-/// Random stream of the camera frames' sensor noise.
-const CAMERA_SEED_STREAM: u64 = 0x4341_4d45;
+/// Why a simulation could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The world could not be built from the scenario.
+    #[error("cannot build the world: {0}")]
+    World(#[from] WorldError),
+    /// The camera's renderer could not start.
+    #[error("cannot start the camera renderer: {0}")]
+    Camera(#[from] RenderError),
+}
+
+/// A camera frame kept for the outputs, with what it shows.
+#[derive(Debug, Clone)]
+pub struct CapturedFrame {
+    /// Frame number in the run (0-based; frames at `index / rate_hz`).
+    pub index: u64,
+    /// Simulated time of the frame, s.
+    pub t_s: f64,
+    /// The image.
+    pub image: image::RgbImage,
+    /// The camera that took it (with the UAV's drift, if any).
+    pub camera: CameraModel,
+    /// Every body's true state and shape at `t_s`, for the labels.
+    pub bodies: Vec<LabelBody>,
+}
 
 /// Random stream of the controllers (RS-AMPC's escape draws), one seed per robot.
 const CONTROLLER_SEED_STREAM: u64 = 0x434f_4e54;
@@ -82,12 +106,42 @@ pub struct SimData {
     camera: Option<CameraLoop>,
 }
 
-/// The camera loop's state: the nominal camera, the frame source, and tracker statistics.
+/// The camera loop's state: the nominal camera, the frame source, the frames kept for the
+/// outputs, and tracker statistics.
 struct CameraLoop {
     camera: CameraModel,
-    style: SceneStyle,
+    source: FrameSource,
     frame: u64,
+    period_s: f64,
+    /// Feed the frames to the tracker (`camera` mode).
+    track: bool,
+    /// Keep every k-th frame for [`Simulation::take_frames`].
+    record_every: Option<u64>,
+    recorded: Vec<CapturedFrame>,
     stats: TrackerStats,
+    /// The first error of the frame source; the camera stops there.
+    fault: Option<String>,
+}
+
+impl CameraLoop {
+    fn new(scenario: &Scenario, track: bool) -> Result<Self, RenderError> {
+        let rate = scenario.sensing.camera.rate_hz;
+        Ok(Self {
+            camera: CameraModel::nominal(&scenario.sensing.camera, scenario.pool.bounds().as_ref()),
+            source: FrameSource::for_scenario(scenario)?,
+            frame: 0,
+            period_s: if rate.is_finite() && rate > 0.0 {
+                1.0 / rate
+            } else {
+                f64::INFINITY
+            },
+            track,
+            record_every: None,
+            recorded: Vec::new(),
+            stats: TrackerStats::default(),
+            fault: None,
+        })
+    }
 }
 
 /// How the vision tracker did against ground truth over a run (camera mode).
@@ -117,7 +171,7 @@ pub struct Simulation<'a> {
 
 impl<'a> Simulation<'a> {
     /// Build the world, currents, controllers and actuators of `scenario` at t = 0.
-    pub fn new(scenario: &'a Scenario) -> Result<Self, WorldError> {
+    pub fn new(scenario: &'a Scenario) -> Result<Self, SimError> {
         let world = World::new(scenario)?;
         let references = Reference::for_scenario(scenario);
         let metrics = Metrics::new(scenario, references.iter().map(|r| r.length_m()).collect());
@@ -149,19 +203,11 @@ impl<'a> Simulation<'a> {
             last_force_n: vec![Vector3::zeros(); scenario.robots.len()],
             references,
             metrics,
-            camera: (scenario.sensing.mode == SensingMode::Camera).then(|| CameraLoop {
-                camera: CameraModel::nominal(
-                    &scenario.sensing.camera,
-                    scenario.pool.bounds().as_ref(),
-                ),
-                style: SceneStyle {
-                    floor_z_m: scenario.pool.bounds().map_or(-3.0, |p| -p.depth_m),
-                    seed: scenario.derived_seed(CAMERA_SEED_STREAM, 0),
-                    ..SceneStyle::default()
-                },
-                frame: 0,
-                stats: TrackerStats::default(),
-            }),
+            camera: if scenario.sensing.mode == SensingMode::Camera {
+                Some(CameraLoop::new(scenario, true)?)
+            } else {
+                None
+            },
         };
         Ok(Self {
             model: scenario,
@@ -176,7 +222,43 @@ impl<'a> Simulation<'a> {
 
     /// The vision tracker's statistics so far (camera mode only).
     pub fn tracker_stats(&self) -> Option<TrackerStats> {
-        self.data.camera.as_ref().map(|c| c.stats)
+        self.data
+            .camera
+            .as_ref()
+            .filter(|c| c.track)
+            .map(|c| c.stats)
+    }
+
+    /// Keep every `every`-th camera frame (from the first) with its ground truth, for
+    /// [`take_frames`](Self::take_frames). Runs that are not in `camera` mode start the
+    /// scenario's camera for it (frames only; the controllers' sensing is unchanged).
+    pub fn record_frames(&mut self, every: u64) -> Result<(), SimError> {
+        let cam = match self.data.camera.as_mut() {
+            Some(cam) => cam,
+            None => self.data.camera.insert(CameraLoop::new(self.model, false)?),
+        };
+        cam.record_every = Some(every.max(1));
+        Ok(())
+    }
+
+    /// The frames kept since the last call (see [`record_frames`](Self::record_frames)).
+    pub fn take_frames(&mut self) -> Vec<CapturedFrame> {
+        self.data
+            .camera
+            .as_mut()
+            .map(|c| std::mem::take(&mut c.recorded))
+            .unwrap_or_default()
+    }
+
+    /// What draws the camera frames (`wgpu: <adapter>` or `raycast (CPU)`), if there is a camera.
+    pub fn frame_source(&self) -> Option<String> {
+        self.data.camera.as_ref().map(|c| c.source.describe())
+    }
+
+    /// The first error of the camera's frame source, if it failed mid-run; the camera stops
+    /// drawing from then on (in `camera` mode the filters only predict).
+    pub fn fault(&self) -> Option<&str> {
+        self.data.camera.as_ref().and_then(|c| c.fault.as_deref())
     }
 
     /// The run's metrics so far.
@@ -312,7 +394,7 @@ impl<'a> Simulation<'a> {
         let Some(cam) = d.camera.as_mut() else {
             return;
         };
-        if !d.sensing.frame_due(t_s) {
+        if cam.fault.is_some() || t_s + 1e-9 < cam.frame as f64 * cam.period_s {
             return;
         }
         let robots: Vec<BodyState> = (0..d.world.robot_count())
@@ -321,36 +403,35 @@ impl<'a> Simulation<'a> {
         let obstacles: Vec<BodyState> = (0..d.world.obstacle_count())
             .map(|j| d.world.obstacle_state(j))
             .collect();
-        let tcfg = &model.sensing.tracker;
-        let palette = &tcfg.marker_palette_rgb;
-        let mut bodies = Vec::with_capacity(robots.len() + obstacles.len());
-        for (i, s) in robots.iter().enumerate() {
-            bodies.push(SyntheticBody {
-                position_m: s.position_m,
-                kind: SceneBodyKind::Robot {
-                    marker_rgb: palette
-                        .get(i % palette.len().max(1))
-                        .copied()
-                        .unwrap_or([255, 220, 0]),
-                    shell_radius_m: model.robots[i].plant.collision_radius_m,
-                    marker_radius_m: tcfg.marker_radius_m,
-                    marker_height_m: tcfg.marker_height_m,
-                    yaw_rad: s.yaw_rad,
-                },
-            });
-        }
-        for (j, s) in obstacles.iter().enumerate() {
-            bodies.push(SyntheticBody {
-                position_m: s.position_m,
-                kind: SceneBodyKind::Ball {
-                    radius_m: model.obstacles[j].radius_m,
-                    rgb: [30, 30, 34],
-                },
-            });
-        }
-        let image = draw_frame(&cam.camera, &bodies, &cam.style, cam.frame);
+        let index = cam.frame;
         cam.frame += 1;
+        let bodies = scene_bodies(model, &robots, &obstacles);
+        let taken_by = cam.source.camera_for_frame(&cam.camera, index);
+        let image = match cam
+            .source
+            .draw(model.pool.bounds(), &bodies, t_s, index, &taken_by)
+        {
+            Ok(image) => image,
+            Err(e) => {
+                tracing::error!(error = %e, frame = index, "the camera failed; no more frames");
+                cam.fault = Some(format!("camera frame {index} at t = {t_s:.3} s: {e}"));
+                return;
+            }
+        };
+        if cam.record_every.is_some_and(|k| index % k == 0) {
+            cam.recorded.push(CapturedFrame {
+                index,
+                t_s,
+                image: image.clone(),
+                camera: taken_by,
+                bodies: label_bodies(model, &robots, &obstacles),
+            });
+        }
+        if !cam.track {
+            return;
+        }
         let z: Vec<f64> = robots.iter().map(|s| s.position_m.z).collect();
+        // The tracker knows only the nominal camera, not the UAV's drift.
         let report = d.sensing.observe_frame(t_s, &image, &cam.camera, &z);
         let truth: Vec<Vector3<f64>> = robots
             .iter()
@@ -469,4 +550,33 @@ fn neighbours_of(i: usize, estimates: &Estimates, model: &Scenario) -> Vec<BodyE
         }
     }
     out
+}
+
+/// The bodies at their true states, shaped for the frame labels (track ids: robots first).
+fn label_bodies(model: &Scenario, robots: &[BodyState], obstacles: &[BodyState]) -> Vec<LabelBody> {
+    let robot_labels = robots.iter().enumerate().map(|(i, s)| LabelBody {
+        id: model.robot_id(i),
+        track_id: i as u32,
+        category_id: CATEGORY_ROBOT,
+        position_m: s.position_m,
+        velocity_mps: s.velocity_mps,
+        yaw_rad: s.yaw_rad,
+        shape: LabelShape::Ball(model.robots[i].plant.collision_radius_m),
+    });
+    let obstacle_labels = obstacles.iter().enumerate().map(|(j, s)| {
+        let o = &model.obstacles[j];
+        LabelBody {
+            id: model.obstacle_id(j),
+            track_id: (robots.len() + j) as u32,
+            category_id: CATEGORY_OBSTACLE,
+            position_m: s.position_m,
+            velocity_mps: s.velocity_mps,
+            yaw_rad: s.yaw_rad,
+            shape: match (o.shape, o.height_m) {
+                (ObstacleShape::Cylinder, Some(h)) => LabelShape::Cylinder(o.radius_m, h),
+                _ => LabelShape::Ball(o.radius_m),
+            },
+        }
+    });
+    robot_labels.chain(obstacle_labels).collect()
 }

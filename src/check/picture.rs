@@ -9,8 +9,8 @@ use nalgebra::Vector3;
 use plotters::prelude::*;
 
 use crate::scenario::{PoolKind, Scenario};
+use crate::sim::SimError;
 use crate::sim::Simulation;
-use crate::world::WorldError;
 
 /// Longest side of the picture, px.
 const MAX_SIDE_PX: f64 = 900.0;
@@ -38,7 +38,7 @@ const WALL_COLOUR: RGBColor = RGBColor(20, 40, 80);
 pub enum PictureError {
     /// The scenario's world could not be built for the replay.
     #[error("cannot replay the run: {0}")]
-    World(#[from] WorldError),
+    World(#[from] SimError),
     /// Drawing or encoding the PNG failed.
     #[error("cannot draw {path}: {message}")]
     Draw {
@@ -93,7 +93,7 @@ fn replay(
     scenario: &Scenario,
     t_s: f64,
     highlight: Option<&Highlight>,
-) -> Result<Vec<Body>, WorldError> {
+) -> Result<Vec<Body>, SimError> {
     let n = scenario.robots.len();
     let m = scenario.obstacles.len();
     let mut times = Vec::new();

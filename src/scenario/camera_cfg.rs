@@ -3,6 +3,20 @@
 
 use serde::{Deserialize, Serialize};
 
+/// What draws the camera's frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FrameRenderer {
+    /// The wgpu renderer on the best adapter found (a GPU, else Mesa's software rasterizers);
+    /// the CPU ray caster, with a warning, when no adapter is found.
+    #[default]
+    Auto,
+    /// The wgpu renderer, and an error when no adapter is found.
+    Wgpu,
+    /// The CPU ray caster (`sensing::synthetic`): simpler looks, no GPU stack needed.
+    Raycast,
+}
+
 /// The overhead camera: where it is, what it sees, how often, and what the water and the sensor
 /// do to the picture.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -20,6 +34,8 @@ pub struct CameraConfig {
     pub height_px: u32,
     /// Frame rate, Hz (10); independent of the control rate.
     pub rate_hz: f64,
+    /// What draws the frames (`auto`): the wgpu renderer, or the CPU ray caster.
+    pub renderer: FrameRenderer,
     /// Beer–Lambert attenuation coefficient of the water per channel (r, g, b), 1/m
     /// ([0.35, 0.06, 0.035], clear pool water); zeros turn attenuation and haze off.
     pub attenuation_per_m: [f64; 3],
@@ -63,6 +79,7 @@ impl Default for CameraConfig {
             width_px: 1024,
             height_px: 1024,
             rate_hz: 10.0,
+            renderer: FrameRenderer::Auto,
             attenuation_per_m: [0.35, 0.06, 0.035],
             water_rgb: [0.03, 0.30, 0.40],
             caustics_strength: 0.6,

@@ -13,7 +13,7 @@ mod load;
 mod validate;
 
 pub use assert_cfg::{AssertConfig, AssertOverride};
-pub use camera_cfg::CameraConfig;
+pub use camera_cfg::{CameraConfig, FrameRenderer};
 pub use controller_cfg::{ControllerConfig, ControllerKind};
 pub use currents_cfg::{
     CirculationConfig, CurrentsConfig, GaussMarkovConfig, GustsConfig, SteadyConfig, WakesConfig,
@@ -562,6 +562,18 @@ impl Default for NoiseConfig {
     }
 }
 
+/// The robots' marker colours, sRGB, robot i wearing colour i modulo six: yellow and red as in
+/// the paper's pool runs, then green, magenta, orange and violet, all away from the water's
+/// blues. The renderer paints them and the tracker looks for them.
+pub const MARKER_PALETTE_RGB: [[u8; 3]; 6] = [
+    [255, 214, 0],
+    [226, 28, 36],
+    [40, 200, 60],
+    [214, 40, 200],
+    [255, 128, 0],
+    [130, 60, 230],
+];
+
 /// The `[sensing.tracker]` block: how the vision tracker finds bodies in a top-down frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -569,18 +581,26 @@ pub struct TrackerConfig {
     /// Marker colours `[r, g, b]`; robot i wears colour i modulo the list's length (yellow,
     /// red, green, magenta, orange, violet).
     pub marker_palette_rgb: Vec<[u8; 3]>,
-    /// Radius of the marker disc on top of each robot, m (0.05).
+    /// Radius of the marker painted on top of each robot, seen from above, m (0.08): the
+    /// renderer paints the cap of the shell inside this radius.
     pub marker_radius_m: f64,
-    /// Height of the marker's plane above the robot's centre, m (0.15: the top of the shell).
+    /// Height above the robot's centre of the plane a marker's centroid is projected onto, m
+    /// (0.14: the painted cap spans 0.127–0.15 m on a 0.15 m shell).
     pub marker_height_m: f64,
     /// Largest hue difference from a marker colour that still counts as that colour, deg (20).
     pub hue_tolerance_deg: f64,
-    /// Smallest saturation (0–1, HSV) of a marker pixel (0.45).
+    /// Smallest saturation (0–1, HSV) of a marker pixel (0.3: the surface's glare whitens a
+    /// marker; the hue gate keeps the water out).
     pub min_saturation: f64,
     /// Smallest value (0–1, HSV) of a marker pixel (0.2).
     pub min_value: f64,
     /// Largest value (0–1, HSV: the brightest channel) of an obstacle pixel (0.22).
     pub dark_max_value: f64,
+    /// Largest value (0–1) of a neutral-grey obstacle pixel (0.42): a black body seen through
+    /// the surface's glare is grey, not black.
+    pub grey_max_value: f64,
+    /// Largest saturation (0–1) of such a grey pixel (0.3).
+    pub grey_max_saturation: f64,
     /// Radius of the square structuring element of the opening and closing, px (1; 0: none).
     pub morphology_radius_px: u8,
     /// Smallest and largest blob area as a fraction of the expected area (0.7, 1.6: a marker
@@ -597,20 +617,15 @@ pub struct TrackerConfig {
 impl Default for TrackerConfig {
     fn default() -> Self {
         Self {
-            marker_palette_rgb: vec![
-                [255, 220, 0],
-                [230, 30, 30],
-                [40, 200, 60],
-                [220, 40, 220],
-                [255, 128, 0],
-                [130, 60, 220],
-            ],
-            marker_radius_m: 0.05,
-            marker_height_m: 0.15,
+            marker_palette_rgb: MARKER_PALETTE_RGB.to_vec(),
+            marker_radius_m: 0.08,
+            marker_height_m: 0.14,
             hue_tolerance_deg: 20.0,
-            min_saturation: 0.45,
+            min_saturation: 0.3,
             min_value: 0.2,
             dark_max_value: 0.22,
+            grey_max_value: 0.42,
+            grey_max_saturation: 0.3,
             morphology_radius_px: 1,
             area_ratio_range: [0.7, 1.6],
             min_template_score: 0.8,

@@ -19,6 +19,7 @@
 
 mod camera;
 mod estimator;
+mod frame_source;
 mod noisy;
 pub mod render;
 pub mod synthetic;
@@ -26,6 +27,7 @@ mod vision;
 
 pub use camera::CameraModel;
 pub use estimator::{wrap_angle, DepthFilter, FilterParams, TrackFilter, UpdateOutcome};
+pub use frame_source::{scene_bodies, FrameSource};
 pub use noisy::NoisySensor;
 pub use render::{marker_rgb, BodyKind, RenderError, Renderer, Scene, SceneBody};
 pub use vision::{Appearance, Detection, DetectionStatus, RejectReason, Target, Tracker};
@@ -237,6 +239,8 @@ struct CameraSensing {
     /// Obstacles' known depth and vertical velocity.
     obstacle_z: Vec<(f64, f64)>,
     obstacle_radius_m: Vec<f64>,
+    /// Each robot's shell radius, m (its outline seen from above).
+    robot_radius_m: Vec<f64>,
     last_report: Option<FrameReport>,
 }
 
@@ -319,6 +323,11 @@ impl Sensing {
                 .map(|o| (o.path.start_m[2], 0.0))
                 .collect(),
             obstacle_radius_m: scenario.obstacles.iter().map(|o| o.radius_m).collect(),
+            robot_radius_m: scenario
+                .robots
+                .iter()
+                .map(|r| r.plant.collision_radius_m)
+                .collect(),
             filter_cfg: fcfg,
             last_report: None,
         };
@@ -419,6 +428,8 @@ impl Sensing {
                 predicted_m: tr.filter.position_at(t_s),
                 search_radius_m: tr.search_radius_m(t_s),
                 lost: tr.lost(&c.filter_cfg),
+                outline_radius_m: c.robot_radius_m[i],
+                top_z_m: z + c.robot_radius_m[i],
             });
         }
         for (j, tr) in c.obstacles.iter().enumerate() {
@@ -429,6 +440,8 @@ impl Sensing {
                 predicted_m: tr.filter.position_at(t_s),
                 search_radius_m: tr.search_radius_m(t_s),
                 lost: tr.lost(&c.filter_cfg),
+                outline_radius_m: c.obstacle_radius_m[j],
+                top_z_m: c.obstacle_z[j].0 + c.obstacle_radius_m[j],
             });
         }
         let detections = c.tracker.detect(image, camera, &targets);

@@ -1,6 +1,6 @@
 //! A CPU ray caster of the top-down view, for testing and benchmarking the tracker without a
 //! GPU: a tiled, blue-ish pool floor with caustic-like shimmer, robots as shaded hemispherical
-//! shells with a flat coloured marker on top and four thin dark legs, obstacles as shaded dark
+//! shells with a coloured marker painted on top and four thin dark legs, obstacles as shaded dark
 //! balls, colour attenuation along the water path, 2×2 supersampling on the bodies, a small blur
 //! and per-pixel sensor noise. It uses the same [`CameraModel`] as the tracker, with pixel
 //! (i, j) covering [i, i+1) × [j, j+1) (centre at i + ½).
@@ -15,8 +15,9 @@ use super::CameraModel;
 /// What one body looks like.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SceneBodyKind {
-    /// A robot: upper hemisphere of `shell_radius_m` about its centre, a flat marker disc at
-    /// `marker_height_m` above the centre, legs along its yaw's diagonals.
+    /// A robot: upper hemisphere of `shell_radius_m` about its centre with its marker painted
+    /// on the cap within `marker_radius_m` of the axis (a flat disc at `marker_height_m` above
+    /// the centre if that does not fit on the shell), legs along its yaw's diagonals.
     Robot {
         /// Marker colour.
         marker_rgb: [u8; 3],
@@ -153,9 +154,25 @@ fn hit_body(o: &Vector3<f64>, d: &Vector3<f64>, body: &SceneBody) -> Option<Hit>
                     best = Some(h);
                 }
             };
-            // Marker: a flat disc facing up.
-            let zm = c.z + marker_height_m;
-            if d.z.abs() > 1e-12 {
+            // The shell, with the marker painted on its cap within `marker_radius_m` of the
+            // axis (as the wgpu renderer paints it). A marker wider than the shell, or set
+            // above its top, is a flat disc at `marker_height_m` instead.
+            let painted_cap = marker_radius_m < shell_radius_m && marker_height_m <= shell_radius_m;
+            if let Some((s, p)) = hit_sphere(o, d, &c, shell_radius_m, c.z) {
+                let n = (p - c) / shell_radius_m;
+                let on_marker =
+                    painted_cap && Vector2::new(p.x - c.x, p.y - c.y).norm() <= marker_radius_m;
+                take(Hit {
+                    s,
+                    rgb: if on_marker {
+                        shade(marker_rgb, &n, 0.6)
+                    } else {
+                        shade([232, 232, 236], &n, 0.55)
+                    },
+                });
+            }
+            if !painted_cap && d.z.abs() > 1e-12 {
+                let zm = c.z + marker_height_m;
                 let s = (zm - o.z) / d.z;
                 let p = o + d * s;
                 if s > 0.0 && (Vector2::new(p.x - c.x, p.y - c.y)).norm() <= marker_radius_m {
@@ -164,12 +181,6 @@ fn hit_body(o: &Vector3<f64>, d: &Vector3<f64>, body: &SceneBody) -> Option<Hit>
                         rgb: shade(marker_rgb, &Vector3::z(), 0.6),
                     });
                 }
-            }
-            if let Some((s, p)) = hit_sphere(o, d, &c, shell_radius_m, c.z) {
-                take(Hit {
-                    s,
-                    rgb: shade([205, 205, 210], &((p - c) / shell_radius_m), 0.4),
-                });
             }
             // Legs: thin horizontal dark bars along the diagonals, just below the centre.
             let zl = c.z - 0.02;

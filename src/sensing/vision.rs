@@ -62,6 +62,11 @@ pub struct Target {
     pub search_radius_m: f64,
     /// Search the whole frame (the body is lost).
     pub lost: bool,
+    /// The body's outline from above, to judge whom it hides: radius (a robot's shell, an
+    /// obstacle's radius) and world z of its top, m. A radius of 0 hides nothing.
+    pub outline_radius_m: f64,
+    /// World z of the body's top, m (see `outline_radius_m`).
+    pub top_z_m: f64,
 }
 
 /// Why a blob near a body was not taken for it.
@@ -73,7 +78,8 @@ pub enum RejectReason {
     Template,
     /// Its pixel does not meet the body's plane.
     OffPlane,
-    /// Hidden by (or merged with) a nearer body of the same appearance.
+    /// Hidden by (or merged with) a nearer body of the same appearance, or partly covered by a
+    /// nearer body of another.
     Occluded,
 }
 
@@ -272,12 +278,21 @@ impl Tracker {
     fn classify(&self, p: [u8; 3], appearance: Appearance) -> (bool, f64) {
         match appearance {
             Appearance::Dark => {
-                let v = p[0].max(p[1]).max(p[2]) as f64 / 255.0;
-                let dmax = self.cfg.dark_max_value;
-                // 1 at and below the threshold, fading to 0 at 1.5× it: shading inside the
+                let (_, s, v) = hsv(p);
+                // 1 at and below a threshold, fading to 0 at 1.5× it: shading inside the
                 // body must not pull the centroid, only partly covered edge pixels should.
-                let soft = ((1.5 * dmax - v) / (0.5 * dmax).max(1e-9)).clamp(0.0, 1.0);
-                (v <= dmax, soft)
+                let fade =
+                    |x: f64, max: f64| ((1.5 * max - x) / (0.5 * max).max(1e-9)).clamp(0.0, 1.0);
+                let (dmax, gmax, smax) = (
+                    self.cfg.dark_max_value,
+                    self.cfg.grey_max_value,
+                    self.cfg.grey_max_saturation,
+                );
+                // Dark of any hue, or a brighter neutral grey: a black body under the
+                // surface's glare (the water and the lane lines are blue, not grey).
+                let yes = v <= dmax || (v <= gmax && s <= smax);
+                let soft = fade(v, dmax).max(fade(v, gmax) * fade(s, smax));
+                (yes, soft)
             }
             Appearance::Marker(k) => {
                 let (h, s, v) = hsv(p);
@@ -504,6 +519,41 @@ impl Tracker {
                 .filter(|&i| targets[i].appearance == g && proj[i].radius_px > 0.0)
                 .collect();
             self.detect_group(image, camera, targets, &proj, &members, g, (w, h), &mut out);
+        }
+        // Across looks: a body partly covered by a nearer one of other looks (a robot's
+        // shell over a deeper marker or ball) has its centroid pulled off its centre; the
+        // fix is not trusted, the filter predicts.
+        let outlines: Vec<Option<(Vector2<f64>, f64)>> = targets
+            .iter()
+            .map(|t| {
+                let mpp = camera.metres_per_pixel_at(t.top_z_m);
+                let c = camera.pixel_from_world(&Vector3::new(
+                    t.predicted_m.x,
+                    t.predicted_m.y,
+                    t.top_z_m,
+                ))?;
+                (!t.lost && t.outline_radius_m > 0.0 && mpp.is_finite() && mpp > 0.0)
+                    .then(|| (c, t.outline_radius_m / mpp))
+            })
+            .collect();
+        for i in 0..targets.len() {
+            if out[i].status != DetectionStatus::Detected {
+                continue;
+            }
+            let covered = (0..targets.len()).any(|j| {
+                j != i
+                    && targets[j].appearance != targets[i].appearance
+                    && targets[j].top_z_m > targets[i].plane_z_m
+                    && outlines[j]
+                        .is_some_and(|(c, r)| (c - out[i].pixel_px).norm() < r + proj[i].radius_px)
+            });
+            if covered {
+                out[i] = Detection {
+                    status: DetectionStatus::Rejected(RejectReason::Occluded),
+                    pixel_px: out[i].pixel_px,
+                    ..Detection::missed()
+                };
+            }
         }
         out
     }
@@ -852,6 +902,8 @@ mod tests {
             predicted_m: p,
             search_radius_m: 0.05,
             lost,
+            outline_radius_m: 0.1,
+            top_z_m: -0.4,
         };
         let water = |w, h| RgbImage::from_pixel(w, h, image::Rgb([120, 180, 210]));
         for img in [water(0, 0), water(8, 8), water(1024, 1024)] {

@@ -1,5 +1,6 @@
 //! The one integration-test binary of shoal; each file is a topic.
 
+mod camera;
 mod check;
 mod cli;
 mod control;

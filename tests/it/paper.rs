@@ -106,9 +106,9 @@ fn fig17_closes_the_loop_through_the_camera_tracker_and_filter() {
         &file,
         &[
             set("sensing.mode", "camera"),
-            set("sensing.camera.width_px", "384"),
-            set("sensing.camera.height_px", "384"),
-            set("duration_s", "16"),
+            set("sensing.camera.renderer", "\"wgpu\""),
+            set("sensing.camera.width_px", "512"),
+            set("sensing.camera.height_px", "512"),
         ],
     )
     .unwrap();
@@ -124,7 +124,10 @@ fn fig17_closes_the_loop_through_the_camera_tracker_and_filter() {
         );
     }
     let t = summary.tracker.expect("a camera run reports its tracker");
-    assert_eq!(t.frames, 161);
+    assert_eq!(t.frames, 401);
+    assert!(summary
+        .camera_renderer
+        .is_some_and(|r| r.starts_with("wgpu")));
     assert!(t.recall >= 0.99, "recall {}", t.recall);
     assert!(t.rmse_m <= 0.01, "rmse {}", t.rmse_m);
     assert_eq!(t.id_switches, 0);

@@ -10,8 +10,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Vector2, Vector3};
 use shoal::scenario::{CameraConfig, PoolBounds};
 use shoal::sensing::render::{
-    clip_from_world, distort_pixel, marker_rgb, BodyKind, Renderer, Scene, SceneBody,
-    MARKER_HALF_ANGLE_RAD, OBSTACLE_RGB,
+    clip_from_world, distort_pixel, marker_rgb, BodyKind, Renderer, Scene, SceneBody, OBSTACLE_RGB,
 };
 use shoal::sensing::CameraModel;
 
@@ -25,6 +24,9 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The marker of the test robots: the cap of the dome within 35° of the top.
+const MARKER_HALF_ANGLE_DEG: f64 = 35.0;
+
 fn renderer(config: &CameraConfig, seed: u64) -> Renderer {
     Renderer::new(config, seed).unwrap_or_else(|e| panic!("no renderer: {e}"))
 }
@@ -37,6 +39,7 @@ fn robot(index: usize, x: f64, y: f64, z: f64, yaw: f64) -> SceneBody {
         radius_m: 0.15,
         height_m: None,
         marker_rgb: marker_rgb(index),
+        marker_radius_m: 0.15 * MARKER_HALF_ANGLE_DEG.to_radians().sin(),
     }
 }
 
@@ -48,6 +51,7 @@ fn obstacle(x: f64, y: f64, z: f64, radius: f64, height: Option<f64>) -> SceneBo
         radius_m: radius,
         height_m: height,
         marker_rgb: OBSTACLE_RGB,
+        marker_radius_m: 0.0,
     }
 }
 
@@ -64,7 +68,12 @@ fn pool_bodies() -> Vec<SceneBody> {
 
 /// The centre of a robot's painted marker disc (its rim circle's centre).
 fn marker_centre(body: &SceneBody) -> Vector3<f64> {
-    body.position_m + Vector3::new(0.0, 0.0, body.radius_m * MARKER_HALF_ANGLE_RAD.cos())
+    body.position_m
+        + Vector3::new(
+            0.0,
+            0.0,
+            (body.radius_m.powi(2) - body.marker_radius_m.powi(2)).sqrt(),
+        )
 }
 
 /// Pixels (centres) within `window_px` of `around` whose colour passes `keep`.
@@ -170,6 +179,7 @@ fn a_marker_disc_covers_its_analytic_area() {
     for (depth_m, radius_m) in [(-0.3, 0.15), (-0.8, 0.3)] {
         let mut body = robot(1, 1.65, 1.1, depth_m, 0.4);
         body.radius_m = radius_m;
+        body.marker_radius_m = radius_m * MARKER_HALF_ANGLE_DEG.to_radians().sin();
         let camera = CameraModel::nominal(&config, Some(&POOL));
         let img = r
             .render(
@@ -185,7 +195,7 @@ fn a_marker_disc_covers_its_analytic_area() {
         // The marker's rim is a horizontal circle: under a nadir camera it projects to a
         // circle of radius f ρ / (h − z) about the projection of its centre.
         let centre = marker_centre(&body);
-        let rim_m = radius_m * MARKER_HALF_ANGLE_RAD.sin();
+        let rim_m = body.marker_radius_m;
         let radius_px = camera.focal_px * rim_m / (config.altitude_m - centre.z);
         let want = std::f64::consts::PI * radius_px * radius_px;
         let at = camera.pixel_from_world(&centre).unwrap();
@@ -315,7 +325,7 @@ fn water_effects_leave_the_markers_detectable() {
         for body in bodies.iter().filter(|b| b.kind == BodyKind::Robot) {
             let centre = marker_centre(body);
             let want = camera.pixel_from_world(&centre).unwrap();
-            let radius_px = camera.focal_px * body.radius_m * MARKER_HALF_ANGLE_RAD.sin()
+            let radius_px = camera.focal_px * body.marker_radius_m
                 / (camera.world_from_camera.translation.z - centre.z);
             let found = pixels_where(&img, want, 2.0 * radius_px, is_warm);
             let area = std::f64::consts::PI * radius_px * radius_px;
@@ -338,7 +348,7 @@ fn water_effects_leave_the_markers_detectable() {
             .filter(|b| b.kind == BodyKind::Robot)
             .map(|b| {
                 let c = marker_centre(b);
-                let rp = camera.focal_px * b.radius_m * MARKER_HALF_ANGLE_RAD.sin()
+                let rp = camera.focal_px * b.marker_radius_m
                     / (camera.world_from_camera.translation.z - c.z);
                 std::f64::consts::PI * rp * rp
             })

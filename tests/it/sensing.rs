@@ -142,8 +142,9 @@ impl Mover {
                 Some(rgb) => SceneBodyKind::Robot {
                     marker_rgb: rgb,
                     shell_radius_m: 0.15,
-                    marker_radius_m: 0.05,
-                    marker_height_m: 0.15,
+                    // What the tracker looks for: the painted marker of the scenario.
+                    marker_radius_m: shoal::scenario::TrackerConfig::default().marker_radius_m,
+                    marker_height_m: shoal::scenario::TrackerConfig::default().marker_height_m,
                     yaw_rad: s.yaw_rad,
                 },
                 None => SceneBodyKind::Ball {

@@ -57,6 +57,7 @@ impl Instance {
         albedo_linear: [f64; 3],
         material: Material,
         marker_linear: [f64; 3],
+        marker_cos: f64,
     ) -> Self {
         let m = world_from_local.cast::<f32>();
         let linear: Matrix3<f64> = world_from_local.fixed_view::<3, 3>(0, 0).into_owned();
@@ -81,7 +82,7 @@ impl Instance {
                 marker_linear[0] as f32,
                 marker_linear[1] as f32,
                 marker_linear[2] as f32,
-                0.0,
+                marker_cos as f32,
             ],
         }
     }
@@ -284,7 +285,7 @@ mod tests {
     #[test]
     fn normal_matrix_keeps_normals_perpendicular_under_non_uniform_scale() {
         let m = Matrix4::new_nonuniform_scaling(&nalgebra::Vector3::new(3.0, 1.0, 0.5));
-        let inst = Instance::new(&m, [1.0; 3], Material::Dark, [0.0; 3]);
+        let inst = Instance::new(&m, [1.0; 3], Material::Dark, [0.0; 3], 1.0);
         // A plane x + z = 1 in local space: tangent (1, 0, −1), normal (1, 0, 1).
         let nm = inst.normal_from_local;
         let n = [

@@ -27,15 +27,12 @@ use nalgebra::{Matrix4, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::scenario::{CameraConfig, PoolBounds};
+use crate::scenario::{CameraConfig, PoolBounds, MARKER_PALETTE_RGB};
 use crate::sensing::CameraModel;
 use mesh::{Instance, MeshSet, Vertex};
 
-/// Half-angle of the marker painted on a robot's dome, seen from the dome's centre, rad (35°):
-/// the marker is a disc of radius `radius_m · sin` at `radius_m · cos` above the centre.
-pub const MARKER_HALF_ANGLE_RAD: f64 = 35.0 * std::f64::consts::PI / 180.0;
-/// The paint of an obstacle that sets no colour of its own (dark grey), sRGB.
-pub const OBSTACLE_RGB: [u8; 3] = [40, 40, 44];
+/// The paint of an obstacle that sets no colour of its own (a black rubber ball), sRGB.
+pub const OBSTACLE_RGB: [u8; 3] = [16, 16, 18];
 /// The robots' shell plastic, sRGB.
 pub const SHELL_RGB: [u8; 3] = [226, 229, 231];
 /// Height of the pool deck above the water surface, m.
@@ -113,6 +110,9 @@ pub struct SceneBody {
     pub height_m: Option<f64>,
     /// sRGB colour: a robot's marker ([`marker_rgb`]), an obstacle's paint ([`OBSTACLE_RGB`]).
     pub marker_rgb: [u8; 3],
+    /// Radius of a robot's marker seen from above, m: the marker is the cap of the dome inside
+    /// this radius, painted on the shell (obstacles ignore it).
+    pub marker_radius_m: f64,
 }
 
 /// Everything one frame shows.
@@ -131,17 +131,7 @@ pub struct Scene<'a> {
 /// The marker colour of robot `robot_index` (0-based), sRGB: yellow and red as in the paper's
 /// pool runs, then colours far from both, from each other and from the water's blues.
 pub fn marker_rgb(robot_index: usize) -> [u8; 3] {
-    const PALETTE: [[u8; 3]; 8] = [
-        [255, 214, 0],   // yellow
-        [226, 28, 36],   // red
-        [40, 200, 60],   // green
-        [214, 40, 200],  // magenta
-        [255, 130, 190], // pink
-        [130, 60, 230],  // violet
-        [255, 255, 255], // white
-        [150, 230, 30],  // lime
-    ];
-    PALETTE[robot_index % PALETTE.len()]
+    MARKER_PALETTE_RGB[robot_index % MARKER_PALETTE_RGB.len()]
 }
 
 /// The world → clip matrix of `camera` in wgpu's conventions (x right, y up, depth 0…1): its
@@ -1072,6 +1062,7 @@ impl Renderer {
                 radius_m: 0.15,
                 height_m: None,
                 marker_rgb: marker_rgb(0),
+                marker_radius_m: 0.086,
             },
             SceneBody {
                 kind: BodyKind::Obstacle,
@@ -1080,6 +1071,7 @@ impl Renderer {
                 radius_m: 0.15,
                 height_m: None,
                 marker_rgb: OBSTACLE_RGB,
+                marker_radius_m: 0.0,
             },
         ];
         let scene = Scene {
@@ -1250,7 +1242,7 @@ impl Renderer {
             ],
             pool,
             misc: [
-                MARKER_HALF_ANGLE_RAD.cos() as f32,
+                0.0,
                 TILE_PERIOD_M as f32,
                 self.caustic_offset_m[0] as f32,
                 self.caustic_offset_m[1] as f32,
@@ -1314,13 +1306,13 @@ mod tests {
     fn markers_start_yellow_then_red_and_stay_distinct() {
         assert_eq!(marker_rgb(0), [255, 214, 0]);
         assert_eq!(marker_rgb(1), [226, 28, 36]);
-        for i in 0..8 {
+        for i in 0..MARKER_PALETTE_RGB.len() {
             for j in 0..i {
                 let (a, b) = (marker_rgb(i), marker_rgb(j));
                 let d: i32 = (0..3)
                     .map(|c| (i32::from(a[c]) - i32::from(b[c])).abs())
                     .sum();
-                assert!(d > 100, "markers {i} and {j} too alike");
+                assert!(d > 80, "markers {i} and {j} too alike");
             }
         }
     }

@@ -31,12 +31,14 @@ impl Batches {
         albedo: [f64; 3],
         material: Material,
         marker: [f64; 3],
+        marker_cos: f64,
     ) {
         self.0[material.part()][mesh as usize].push(Instance::new(
             world_from_local,
             albedo,
             material,
             marker,
+            marker_cos,
         ));
     }
 }
@@ -63,6 +65,7 @@ pub(crate) fn push_pool(batches: &mut Batches, pool: &PoolBounds) {
         white,
         Material::Tiles,
         [0.0; 3],
+        1.0,
     );
     // Walls: tiled slabs outside the water, their tops just under the deck.
     let (th, top) = (0.12, DECK_HEIGHT_M - 0.002);
@@ -79,6 +82,7 @@ pub(crate) fn push_pool(batches: &mut Batches, pool: &PoolBounds) {
             white,
             Material::Tiles,
             [0.0; 3],
+            1.0,
         );
     }
     let concrete = linear_rgb([178, 172, 162]);
@@ -95,6 +99,7 @@ pub(crate) fn push_pool(batches: &mut Batches, pool: &PoolBounds) {
             concrete,
             Material::Deck,
             [0.0; 3],
+            1.0,
         );
     }
 }
@@ -110,7 +115,15 @@ pub(crate) fn push_abyss(batches: &mut Batches, centre_xy_m: [f64; 2]) {
         linear_rgb([8, 30, 52]),
         Material::Abyss,
         [0.0; 3],
+        1.0,
     );
+}
+
+/// Cosine of the half-angle, seen from the dome's centre, of a marker whose rim has radius
+/// `marker_radius_m` on a dome of radius `dome_radius_m` (a cap of the sphere).
+fn marker_cos(marker_radius_m: f64, dome_radius_m: f64) -> f64 {
+    let s = (marker_radius_m / dome_radius_m).clamp(0.0, 1.0);
+    (1.0 - s * s).sqrt()
 }
 
 /// One robot or obstacle.
@@ -126,6 +139,7 @@ pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
                 linear_rgb(SHELL_RGB),
                 Material::Shell,
                 linear_rgb(body.marker_rgb),
+                marker_cos(body.marker_radius_m, r),
             );
             // The X-shaped vector drive: four legs 90° apart, 45° off the heading, each
             // ending in a water-jet pod that shows beyond the shell from above.
@@ -143,6 +157,7 @@ pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
                     dark,
                     Material::Dark,
                     [0.0; 3],
+                    1.0,
                 );
                 batches.push(
                     MeshKind::Cylinder,
@@ -152,6 +167,7 @@ pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
                     dark,
                     Material::Dark,
                     [0.0; 3],
+                    1.0,
                 );
             }
         }
@@ -164,6 +180,7 @@ pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
                     paint,
                     Material::Obstacle,
                     [0.0; 3],
+                    1.0,
                 ),
                 _ => batches.push(
                     MeshKind::Sphere,
@@ -171,6 +188,7 @@ pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
                     paint,
                     Material::Obstacle,
                     [0.0; 3],
+                    1.0,
                 ),
             }
         }

@@ -1,0 +1,348 @@
+//! The camera loop end to end on the wgpu renderer (software rasterizer in CI): the tracker on
+//! rendered frames of the paper's pool run, the closed loop, frame datasets, determinism.
+
+use std::path::PathBuf;
+
+use shoal::scenario::{load_scenario, Override, Scenario};
+use shoal::sensing::{ObservationStatus, Sensing};
+use shoal::sim::{CapturedFrame, Simulation};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn set(path: &str, value: &str) -> Override {
+    Override {
+        path: path.to_string(),
+        value: value.to_string(),
+    }
+}
+
+/// fig17 (the paper's two-robot pool run) with these overrides.
+fn fig17(overrides: &[Override]) -> Scenario {
+    load_scenario(
+        &root().join("scenarios/paper/fig17_pool_formation.toml"),
+        overrides,
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every frame of `scenario`'s camera until `until_s`, with ground truth.
+fn frames_of(scenario: &Scenario, until_s: f64) -> Vec<CapturedFrame> {
+    let mut sim = Simulation::new(scenario).unwrap_or_else(|e| panic!("{e}"));
+    sim.record_frames(1).unwrap_or_else(|e| panic!("{e}"));
+    let mut frames = Vec::new();
+    while !sim.finished() && sim.time_s() < until_s {
+        sim.step();
+        assert_eq!(sim.fault(), None);
+        frames.extend(sim.take_frames());
+    }
+    frames
+}
+
+#[derive(Debug, Default)]
+struct Score {
+    sightings: u64,
+    accepted: u64,
+    sq_err_m2: f64,
+    max_err_m: f64,
+    switches: u64,
+    /// Per body: (accepted, missed, rejected, outlier).
+    per_body: Vec<[u64; 4]>,
+}
+
+/// Runs a fresh camera-mode `Sensing` over `frames` and scores it against their ground truth.
+fn track(scenario: &Scenario, frames: &[CapturedFrame]) -> Score {
+    let mut sensing = Sensing::new(scenario);
+    let mut score = Score {
+        per_body: vec![[0; 4]; scenario.robots.len() + scenario.obstacles.len()],
+        ..Score::default()
+    };
+    for f in frames {
+        let z: Vec<f64> = f.bodies[..scenario.robots.len()]
+            .iter()
+            .map(|b| b.position_m.z)
+            .collect();
+        let nominal = shoal::sensing::CameraModel::nominal(
+            &scenario.sensing.camera,
+            scenario.pool.bounds().as_ref(),
+        );
+        let report = sensing.observe_frame(f.t_s, &f.image, &nominal, &z).clone();
+        for (k, obs) in report.robots.iter().chain(&report.obstacles).enumerate() {
+            score.sightings += 1;
+            let slot = match obs.status {
+                ObservationStatus::Accepted | ObservationStatus::Restarted => 0,
+                ObservationStatus::Missed => 1,
+                ObservationStatus::Rejected(_) => 2,
+                ObservationStatus::Outlier { .. } => 3,
+            };
+            score.per_body[k][slot] += 1;
+            if slot != 0 && std::env::var("SHOAL_DEBUG_TRACK").is_ok() {
+                let d_min = f
+                    .bodies
+                    .iter()
+                    .enumerate()
+                    .filter(|(n, _)| *n != k)
+                    .map(|(_, b)| (b.position_m - f.bodies[k].position_m).xy().norm())
+                    .fold(f64::INFINITY, f64::min);
+                eprintln!(
+                    "frame {} body {k}: {:?} fix {:?} truth {:?} nearest other {:.3} m",
+                    f.index,
+                    obs.status,
+                    obs.fix_m.map(|p| p.xy()),
+                    f.bodies[k].position_m.xy(),
+                    d_min
+                );
+            }
+            if let (0, Some(fix)) = (slot, obs.fix_m) {
+                score.accepted += 1;
+                let e = (fix - f.bodies[k].position_m).xy().norm();
+                score.sq_err_m2 += e * e;
+                score.max_err_m = score.max_err_m.max(e);
+                let nearest = f
+                    .bodies
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| {
+                        (fix - a.1.position_m)
+                            .xy()
+                            .norm()
+                            .total_cmp(&(fix - b.1.position_m).xy().norm())
+                    })
+                    .map(|(n, _)| n);
+                if nearest != Some(k) {
+                    score.switches += 1;
+                }
+            }
+        }
+    }
+    score
+}
+
+#[test]
+fn tracker_on_rendered_fig17_frames_meets_recall_accuracy_and_identity() {
+    // The bodies fly the truth-driven run; the camera renders it at 1024² with the default
+    // water effects; a separate camera-mode tracker and filters look at the frames.
+    let scenario = fig17(&[
+        set("sensing.camera.width_px", "1024"),
+        set("sensing.camera.height_px", "1024"),
+        set("sensing.camera.renderer", "\"wgpu\""),
+    ]);
+    let frames = frames_of(&scenario, 40.0);
+    let mut tracked = scenario.clone();
+    tracked.sensing.mode = shoal::scenario::SensingMode::Camera;
+    let s = track(&tracked, &frames);
+    let recall = s.accepted as f64 / s.sightings as f64;
+    let rmse_m = (s.sq_err_m2 / s.accepted.max(1) as f64).sqrt();
+    println!(
+        "{} frames: recall {:.4}, RMSE {:.2} mm, worst {:.2} mm, {} switches; per body [accepted, missed, rejected, outlier] {:?}",
+        frames.len(),
+        recall,
+        rmse_m * 1e3,
+        s.max_err_m * 1e3,
+        s.switches,
+        s.per_body
+    );
+    assert!(frames.len() >= 400, "{} frames", frames.len());
+    assert!(recall >= 0.99, "recall {recall}");
+    assert!(rmse_m <= 0.01, "RMSE {rmse_m} m");
+    assert_eq!(s.switches, 0);
+}
+
+fn shoal() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
+}
+
+/// `shoal frames` on fig17 into a fresh folder; returns it.
+fn frames_cli(extra: &[&str]) -> (tempfile::TempDir, std::process::Output) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = shoal()
+        .arg("frames")
+        .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
+        .arg("--out")
+        .arg(dir.path())
+        .args(["--set", "sensing.camera.width_px=320"])
+        .args(["--set", "sensing.camera.height_px=320"])
+        .args(extra)
+        .output()
+        .unwrap();
+    (dir, out)
+}
+
+fn json(path: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn frames_command_writes_images_with_coco_yolo_and_ground_truth() {
+    let (dir, out) = frames_cli(&["--count", "3", "--every", "5"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let d = dir.path();
+    for stem in ["000000", "000005", "000010"] {
+        let img = image::open(d.join(format!("images/{stem}.png")))
+            .unwrap()
+            .to_rgb8();
+        assert_eq!(img.dimensions(), (320, 320));
+        // YOLO: class, centre and size normalised, one line per visible body.
+        let yolo = std::fs::read_to_string(d.join(format!("labels/{stem}.txt"))).unwrap();
+        let rows: Vec<Vec<f64>> = yolo
+            .lines()
+            .map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 3, "{yolo}");
+        assert_eq!(
+            rows.iter().map(|r| r[0] as u32).collect::<Vec<_>>(),
+            [0, 0, 1]
+        );
+        for r in &rows {
+            assert!(r[1..].iter().all(|x| (0.0..=1.0).contains(x)), "{r:?}");
+        }
+        // Ground truth: the camera and every body's pose.
+        let gt = json(&d.join(format!("gt/{stem}.json")));
+        assert_eq!(gt["camera"]["width_px"], 320);
+        assert_eq!(gt["bodies"].as_array().map(Vec::len), Some(3), "{gt}");
+        // The labels agree with the picture: each robot's centre pixel shows its marker.
+        let palette = shoal::scenario::MARKER_PALETTE_RGB;
+        for (k, r) in rows.iter().take(2).enumerate() {
+            let (x, y) = ((r[1] * 320.0) as u32, (r[2] * 320.0) as u32);
+            let p = img.get_pixel(x, y).0;
+            let d2: i32 = (0..3)
+                .map(|c| (i32::from(p[c]) - i32::from(palette[k][c])).pow(2))
+                .sum();
+            assert!(d2 < 90 * 90, "{stem} robot {k}: pixel {p:?} at ({x}, {y})");
+        }
+    }
+    let coco = json(&d.join("coco.json"));
+    assert_eq!(coco["images"].as_array().map(Vec::len), Some(3));
+    let anns = coco["annotations"].as_array().unwrap();
+    assert_eq!(anns.len(), 9);
+    for a in anns {
+        for key in ["bbox", "category_id", "track_id", "image_id"] {
+            assert!(!a[key].is_null(), "annotation lacks {key}: {a}");
+        }
+    }
+    let cats: Vec<&str> = coco["categories"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|c| c["name"].as_str())
+        .collect();
+    assert_eq!(cats, ["robot", "obstacle"]);
+}
+
+#[test]
+fn the_same_seed_gives_byte_identical_frame_datasets() {
+    let (a, out_a) = frames_cli(&["--count", "4", "--every", "3"]);
+    let (b, out_b) = frames_cli(&["--count", "4", "--every", "3"]);
+    assert!(out_a.status.success() && out_b.status.success());
+    let mut files = Vec::new();
+    for sub in ["images", "labels", "gt"] {
+        for e in std::fs::read_dir(a.path().join(sub)).unwrap() {
+            files.push(PathBuf::from(sub).join(e.unwrap().file_name()));
+        }
+    }
+    files.push(PathBuf::from("coco.json"));
+    files.sort();
+    assert_eq!(files.len(), 13);
+    for f in &files {
+        let (x, y) = (
+            std::fs::read(a.path().join(f)).unwrap(),
+            std::fs::read(b.path().join(f)).unwrap(),
+        );
+        assert!(x == y, "{} differs between two runs", f.display());
+    }
+    // Another seed draws other noise.
+    let (c, _) = frames_cli(&["--count", "1", "--seed", "99"]);
+    assert_ne!(
+        std::fs::read(a.path().join("images/000000.png")).unwrap(),
+        std::fs::read(c.path().join("images/000000.png")).unwrap()
+    );
+}
+
+#[test]
+fn run_frames_every_saves_frames_beside_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = shoal()
+        .arg("run")
+        .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
+        .arg("--out")
+        .arg(dir.path())
+        .args([
+            "--no-plots",
+            "--frames-every",
+            "10",
+            "--set",
+            "duration_s=2",
+        ])
+        .args([
+            "--set",
+            "sensing.camera.width_px=256",
+            "--set",
+            "sensing.camera.height_px=256",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 21 frames at 10 Hz over 2 s (both ends): every 10th is 0, 10 and 20.
+    let coco = json(&dir.path().join("frames/coco.json"));
+    assert_eq!(coco["images"].as_array().map(Vec::len), Some(3));
+    let summary = json(&dir.path().join("summary.json"));
+    assert_eq!(summary["frames_written"], 3);
+    assert!(summary["camera_renderer"]
+        .as_str()
+        .is_some_and(|r| r.starts_with("wgpu")));
+    // Truth sensing: the camera only films, so there is no tracker report.
+    assert!(summary["tracker"].is_null());
+}
+
+#[test]
+fn no_adapter_is_a_clear_error_with_wgpu_and_a_fallback_with_auto() {
+    // No Metal on Linux: the backend override leaves no adapter.
+    let (_dir, out) = {
+        let dir = tempfile::tempdir().unwrap();
+        let out = shoal()
+            .env("SHOAL_WGPU_BACKEND", "metal")
+            .arg("frames")
+            .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
+            .arg("--out")
+            .arg(dir.path())
+            .args(["--count", "1", "--set", "sensing.camera.renderer=\"wgpu\""])
+            .output()
+            .unwrap();
+        (dir, out)
+    };
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("no GPU adapter"), "{stderr}");
+    assert!(
+        stderr.contains("apt-get install mesa-vulkan-drivers"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = shoal()
+        .env("SHOAL_WGPU_BACKEND", "metal")
+        .arg("frames")
+        .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
+        .arg("--out")
+        .arg(dir.path())
+        .args(["--count", "1", "--set", "sensing.camera.width_px=128"])
+        .args(["--set", "sensing.camera.height_px=128"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("CPU ray caster"), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("raycast"));
+    assert!(dir.path().join("images/000000.png").is_file());
+}
