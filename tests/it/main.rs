@@ -8,5 +8,6 @@ mod mcap;
 mod paper;
 mod physics;
 mod plot;
+mod report;
 mod scenario;
 mod sensing;
