@@ -391,6 +391,55 @@ pub(crate) struct Line {
     pub points: Vec<(f64, f64)>,
 }
 
+const PANEL_TITLE_TOP_PX: u32 = 6;
+const PANEL_MARGIN_PX: u32 = 8;
+const PANEL_Y_LABEL_PX: u32 = 75;
+/// Smallest y span of a panel (its unit: m, N).
+const PANEL_MIN_SPAN: f64 = 0.01;
+/// Legend rows and characters at the 12 px legend font, measured on our renders.
+const LEGEND_ROW_PX: f64 = 17.0;
+const LEGEND_CHAR_PX: f64 = 6.5;
+
+/// The top of a panel's y range such that no line runs under its upper-right legend: only the
+/// points in the legend's time span count, and at most 60 % of the height goes to the legend.
+fn legend_headroom(
+    lines: &[Line],
+    (w_px, h_px): (u32, u32),
+    x_label_px: u32,
+    (t0, t1): (f64, f64),
+    (bottom, top): (f64, f64),
+) -> f64 {
+    let labels: Vec<&String> = lines.iter().filter_map(|l| l.label.as_ref()).collect();
+    if labels.is_empty() {
+        return top;
+    }
+    let plot_w = f64::from(w_px) - f64::from(2 * PANEL_MARGIN_PX + PANEL_Y_LABEL_PX);
+    let plot_h = f64::from(h_px) - f64::from(2 * PANEL_MARGIN_PX + x_label_px);
+    if plot_w <= 0.0 || plot_h <= 0.0 {
+        return top;
+    }
+    let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
+    let legend_w = LEGEND_CHAR_PX * chars as f64 + 60.0;
+    let legend_h = LEGEND_ROW_PX * labels.len() as f64 + 20.0;
+    let t_cut = t1 - (legend_w / plot_w).min(1.0) * (t1 - t0);
+    let under = lines
+        .iter()
+        .flat_map(|l| l.points.iter())
+        .filter(|p| p.1.is_finite())
+        // Dense samples, and a reference line's end point lies at t1: points suffice.
+        .filter(|p| p.0 >= t_cut)
+        .map(|p| p.1)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !under.is_finite() {
+        return top;
+    }
+    let f = (legend_h / plot_h).min(0.6);
+    if (under - bottom) / (top - bottom) <= 1.0 - f {
+        return top;
+    }
+    bottom + (under - bottom) / (1.0 - f)
+}
+
 /// Draw stacked time-series panels (one per entry of `panels`: y label and lines).
 pub(crate) fn panels<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
@@ -398,7 +447,11 @@ pub(crate) fn panels<DB: DrawingBackend>(
     t_range: (f64, f64),
     panels: Vec<(String, Vec<Line>)>,
 ) -> Result<(), String> {
-    let titled = root.titled(title, (FONT, 22)).d()?;
+    // A few pixels above the title, so that its ascenders are not cut by the image edge.
+    let titled = root
+        .margin(PANEL_TITLE_TOP_PX, 0, 0, 0)
+        .titled(title, (FONT, 22))
+        .d()?;
     let areas = titled.split_evenly((panels.len().max(1), 1));
     let last = panels.len().saturating_sub(1);
     for (k, ((ylabel, lines), area)) in panels.into_iter().zip(areas.iter()).enumerate() {
@@ -412,13 +465,29 @@ pub(crate) fn panels<DB: DrawingBackend>(
         if !lo.is_finite() {
             (lo, hi) = (-1.0, 1.0);
         }
-        let pad = 0.08 * (hi - lo).max(1e-6);
+        // A flat signal (e_z of a planar run) gets a readable axis instead of repeated "0.0".
+        if hi - lo < PANEL_MIN_SPAN {
+            let c = 0.5 * (lo + hi);
+            (lo, hi) = (c - 0.5 * PANEL_MIN_SPAN, c + 0.5 * PANEL_MIN_SPAN);
+        }
+        let pad = 0.08 * (hi - lo);
         let (t0, t1) = (t_range.0, t_range.1.max(t_range.0 + 1e-6));
+        let x_label_px = if k == last { 40 } else { 22 };
+        let (bottom, mut top) = (lo - pad, hi + pad);
+        if k == 0 {
+            top = legend_headroom(
+                &lines,
+                area.dim_in_pixel(),
+                x_label_px,
+                (t0, t1),
+                (bottom, top),
+            );
+        }
         let mut chart = ChartBuilder::on(area)
-            .margin(8)
-            .x_label_area_size(if k == last { 40 } else { 22 })
-            .y_label_area_size(75)
-            .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))
+            .margin(PANEL_MARGIN_PX)
+            .x_label_area_size(x_label_px)
+            .y_label_area_size(PANEL_Y_LABEL_PX)
+            .build_cartesian_2d(t0..t1, bottom..top)
             .d()?;
         let mut mesh = chart.configure_mesh();
         mesh.y_desc(ylabel.as_str())
@@ -486,12 +555,17 @@ pub(crate) struct Distances<'a> {
     pub data: &'a RunData,
 }
 
+/// One line per pair: a robot–obstacle pair in the robot's colour (solid for the robot's first
+/// obstacle, dashed and darker for the others), robot–robot pairs in the colours after the
+/// robots' own; with the safe (avoidance-radius) and contact (collider-radius) sums.
 fn pair_distance_lines(data: &RunData, width: u32) -> Vec<(String, Line, f64, f64)> {
     let n = data.steps();
+    let robots = data.robots().count();
+    let mut robot_pairs = 0;
+    let first_obstacle = data.tracks.iter().find(|t| !t.robot).map(|t| t.index);
     data.pairs()
         .into_iter()
-        .enumerate()
-        .map(|(k, (a, b))| {
+        .map(|(a, b)| {
             let (ta, tb) = (&data.tracks[a], &data.tracks[b]);
             let points = (0..n)
                 .map(|i| {
@@ -500,17 +574,22 @@ fn pair_distance_lines(data: &RunData, width: u32) -> Vec<(String, Line, f64, f6
                 })
                 .collect();
             let name = format!("{} – {}", ta.id, tb.id);
-            let color = if tb.robot {
-                ROBOT_COLORS[(k + 4) % ROBOT_COLORS.len()]
+            let (color, dashed) = if tb.robot {
+                robot_pairs += 1;
+                (robot_color(robots + robot_pairs - 1), false)
+            } else if Some(tb.index) == first_obstacle {
+                (robot_color(ta.index), false)
             } else {
-                robot_color(ta.index)
+                let RGBColor(r, g, b) = robot_color(ta.index);
+                let dark = |c: u8| (f64::from(c) * 0.6) as u8;
+                (RGBColor(dark(r), dark(g), dark(b)), true)
             };
             (
                 name.clone(),
                 Line {
                     label: Some(name),
                     color,
-                    dashed: false,
+                    dashed,
                     width,
                     points,
                 },
@@ -537,14 +616,30 @@ impl Figure for Distances<'_> {
         let data = self.data;
         let tr = data.time_range_s();
         let mut lines = Vec::new();
-        let mut sums: Vec<(f64, f64, RGBColor)> = Vec::new();
+        // One reference line per distinct sum, not one per pair (they repeat).
+        let mut safes: Vec<f64> = Vec::new();
+        let mut contacts: Vec<f64> = Vec::new();
+        let add = |v: &mut Vec<f64>, x: f64| {
+            if !v.iter().any(|y| (y - x).abs() < 5e-4) {
+                v.push(x);
+            }
+        };
         for (_, line, safe, contact) in pair_distance_lines(data, 2) {
-            sums.push((safe, contact, line.color));
+            add(&mut safes, safe);
+            add(&mut contacts, contact);
             lines.push(line);
         }
-        for (safe, contact, c) in sums {
-            lines.push(hline(tr, safe, Some(format!("safe {safe:.2} m")), c));
-            lines.push(hline(tr, contact, None, RGBColor(150, 150, 150)));
+        safes.sort_by(f64::total_cmp);
+        for safe in safes {
+            lines.push(hline(
+                tr,
+                safe,
+                Some(format!("safe {safe:.2} m")),
+                RGBColor(70, 70, 70),
+            ));
+        }
+        for contact in contacts {
+            lines.push(hline(tr, contact, None, RGBColor(160, 160, 160)));
         }
         panels(
             root,
@@ -1057,6 +1152,7 @@ impl Figure for VariantsDistances<'_> {
             for (k, (vname, d)) in self.runs.iter().enumerate() {
                 if let Some((_, mut l, s, _)) = pair_distance_lines(d, 2).into_iter().nth(pi) {
                     l.color = variant_color(k);
+                    l.dashed = false;
                     l.label = (pi == 0).then(|| vname.clone());
                     lines.push(l);
                     safe = Some(s);
@@ -1175,6 +1271,37 @@ mod tests {
         let (x0, x1, y0, y1) = equal_aspect((0.0, 3.3, 0.0, 2.2), 900.0, 640.0);
         assert!(x0 <= 0.0 && x1 >= 3.3 && y0 <= 0.0 && y1 >= 2.2);
         approx::assert_relative_eq!((x1 - x0) / 900.0, (y1 - y0) / 640.0, epsilon = 1e-12);
+    }
+
+    fn flat(label: Option<&str>, y: f64) -> Line {
+        Line {
+            label: label.map(str::to_string),
+            color: BLACK,
+            dashed: false,
+            width: 1,
+            points: (0..=100).map(|k| (f64::from(k), y)).collect(),
+        }
+    }
+
+    #[test]
+    fn legend_headroom_lifts_the_top_only_when_a_line_runs_under_the_legend() {
+        let px = (1000, 300);
+        // A line at the top under a labelled legend: the top rises so it clears the legend.
+        let top = legend_headroom(&[flat(Some("a"), 1.0)], px, 40, (0.0, 100.0), (0.0, 1.0));
+        assert!(top > 1.0);
+        let plot_h = 300.0 - f64::from(2 * PANEL_MARGIN_PX + 40);
+        let legend_h = LEGEND_ROW_PX + 20.0;
+        approx::assert_relative_eq!(1.0 / top, 1.0 - legend_h / plot_h, epsilon = 1e-12);
+        // No labels, or the line low enough: unchanged.
+        assert_eq!(
+            legend_headroom(&[flat(None, 1.0)], px, 40, (0.0, 100.0), (0.0, 1.0)),
+            1.0
+        );
+        let lines = [flat(Some("a"), 0.2), flat(None, 0.0)];
+        assert_eq!(
+            legend_headroom(&lines, px, 40, (0.0, 100.0), (0.0, 1.0)),
+            1.0
+        );
     }
 
     #[test]
