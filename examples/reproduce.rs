@@ -1,17 +1,23 @@
 //! Regenerates `docs/REPRODUCTION.md`: runs every paper scenario (every variant) and puts the
 //! paper's numbers beside ours. Run with `cargo run --release --example reproduce`.
 //!
-//! Outputs of the runs go to `runs/reproduce/`; nothing in the table is typed by hand.
+//! Outputs of the runs (with their plots and report.html) go to `runs/reproduce/`; nothing in the
+//! table is typed by hand. The per-figure notes at the end are `docs/figure-notes.md`, copied in.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use shoal::run::{run_scenario, RunOptions, RunSummary};
-use shoal::scenario::{load_scenario, Scenario};
+use shoal::plot::plot_run;
+use shoal::run::{run_scenario, run_variants, RunOptions, RunSummary};
+use shoal::scenario::load_scenario;
 
 const OUT: &str = "runs/reproduce";
+
+/// Per-figure notes from looking at the plots of these runs beside the paper's figures; kept in
+/// a markdown file of their own (they are prose, written by eye) and copied in verbatim.
+const FIGURE_NOTES: &str = include_str!("../docs/figure-notes.md");
 
 /// Runs of one scenario file: its variants by name (or `""` for a scenario without variants).
 struct Runs {
@@ -24,28 +30,29 @@ fn run_file(file: &str) -> Result<Runs> {
     let scenario = load_scenario(Path::new(file), &[]).with_context(|| file.to_string())?;
     let dir = Path::new(OUT).join(&scenario.name);
     let mut by_variant = BTreeMap::new();
-    let cases: Vec<(String, Scenario)> = if scenario.variants.is_empty() {
-        vec![(String::new(), scenario.clone())]
+    // As `shoal run` does: a scenario with variants runs each into its subfolder.
+    let runs: Vec<(String, RunSummary)> = if scenario.variants.is_empty() {
+        eprintln!("running {file}");
+        vec![(
+            String::new(),
+            run_scenario(&scenario, &dir, RunOptions::default())?,
+        )]
     } else {
-        scenario
+        eprintln!("running {file} ({} variants)", scenario.variants.len());
+        run_variants(&scenario, &dir, |_| RunOptions::default())?
             .variants
-            .iter()
-            .map(|v| Ok((v.name.clone(), scenario.variant(v)?)))
-            .collect::<Result<_, shoal::scenario::ScenarioError>>()?
+            .into_iter()
+            .map(|v| (v.name, v.summary))
+            .collect()
     };
-    for (name, s) in cases {
-        let out = if name.is_empty() {
-            dir.clone()
-        } else {
-            dir.join(&name)
-        };
-        eprintln!("running {} {}", file, name);
-        let summary = run_scenario(&s, &out, RunOptions::default())?;
+    for (name, summary) in runs {
         if !summary.complete {
             bail!("{file} {name} did not complete: {:?}", summary.stop_reason);
         }
         by_variant.insert(name, summary);
     }
+    // The figures the notes below were written from (FIGURE_NOTES).
+    plot_run(&dir).with_context(|| format!("plotting {}", dir.display()))?;
     Ok(Runs {
         file: file.to_string(),
         dir,
@@ -258,6 +265,7 @@ fn main() -> Result<()> {
            we inject (wakes reflected by the walls, circulation, Gauss–Markov) are milder than the paper's\n\
            pool, whose strength the paper does not quantify.\n"
     )?;
+    writeln!(md, "{}", FIGURE_NOTES.trim_end())?;
     let path = Path::new("docs/REPRODUCTION.md");
     std::fs::create_dir_all("docs")?;
     std::fs::write(path, md)?;
