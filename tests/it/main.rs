@@ -10,5 +10,6 @@ mod paper;
 mod physics;
 mod plot;
 mod render;
+mod report;
 mod scenario;
 mod sensing;
