@@ -410,14 +410,16 @@ fn temp_root() -> PathBuf {
 /// Run one case into `dir` and hold it to its limits.
 pub fn run_case(case: &Case, dir: &Path) -> CaseResult {
     let started = Instant::now();
-    let (summary, assertions, error) =
-        match run_scenario(&case.scenario, dir, RunOptions::default()) {
-            Ok(summary) => {
-                let a = evaluate(&case.limits, &summary, case.scenario.duration_s);
-                (Some(summary), a, None)
-            }
-            Err(e) => (None, Vec::new(), Some(e.to_string())),
-        };
+    // A check judges a run; it keeps no camera frames (`outputs.frames_every`).
+    let mut scenario = case.scenario.clone();
+    scenario.outputs.frames_every = None;
+    let (summary, assertions, error) = match run_scenario(&scenario, dir, RunOptions::default()) {
+        Ok(summary) => {
+            let a = evaluate(&case.limits, &summary, case.scenario.duration_s);
+            (Some(summary), a, None)
+        }
+        Err(e) => (None, Vec::new(), Some(e.to_string())),
+    };
     CaseResult {
         case: case.clone(),
         summary,

@@ -24,6 +24,9 @@ pub enum LabelShape {
     Ball(f64),
     /// A vertical cylinder (radius, height), m, centred on the position.
     Cylinder(f64, f64),
+    /// A robot as the renderer draws it: dome of this shell radius, m, and four water-jet pods
+    /// that reach beyond it (turned by the body's yaw).
+    Robot(f64),
 }
 
 /// A body to label.
@@ -65,9 +68,10 @@ pub struct FrameLabel {
 }
 
 /// Points on the surface of `shape` about `c` (enough for a tight silhouette box).
-fn silhouette_points(c: &Vector3<f64>, shape: LabelShape) -> Vec<Vector3<f64>> {
+fn silhouette_points(c: &Vector3<f64>, yaw_rad: f64, shape: LabelShape) -> Vec<Vector3<f64>> {
     let mut pts = Vec::new();
     match shape {
+        LabelShape::Robot(r) => pts = crate::sensing::render::robot_outline_points(c, yaw_rad, r),
         LabelShape::Ball(r) => {
             for i in 0..12 {
                 let lat =
@@ -111,7 +115,7 @@ pub fn labels_for(camera: &CameraModel, bodies: &[LabelBody]) -> Vec<FrameLabel>
             let centre = camera.pixel_from_world(&b.position_m)?;
             let mut lo = Vector2::new(f64::INFINITY, f64::INFINITY);
             let mut hi = Vector2::new(f64::NEG_INFINITY, f64::NEG_INFINITY);
-            for p in silhouette_points(&b.position_m, b.shape) {
+            for p in silhouette_points(&b.position_m, b.yaw_rad, b.shape) {
                 let px = camera.pixel_from_world(&p)?;
                 lo = lo.inf(&px);
                 hi = hi.sup(&px);

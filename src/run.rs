@@ -190,7 +190,10 @@ pub fn run_scenario(
     )?;
     let summary_path = out_dir.join("summary.json");
     let mut sim = Simulation::new(scenario)?;
-    let mut frames = match options.frames_every {
+    let frames_every = options
+        .frames_every
+        .or(scenario.outputs.frames_every.map(u64::from));
+    let mut frames = match frames_every {
         Some(k) => {
             sim.record_frames(k)?;
             Some(FrameDataset::create(&out_dir.join("frames"))?)

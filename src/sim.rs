@@ -561,7 +561,7 @@ fn label_bodies(model: &Scenario, robots: &[BodyState], obstacles: &[BodyState])
         position_m: s.position_m,
         velocity_mps: s.velocity_mps,
         yaw_rad: s.yaw_rad,
-        shape: LabelShape::Ball(model.robots[i].plant.collision_radius_m),
+        shape: LabelShape::Robot(model.robots[i].plant.collision_radius_m),
     });
     let obstacle_labels = obstacles.iter().enumerate().map(|(j, s)| {
         let o = &model.obstacles[j];

@@ -3,6 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::currents_cfg::Checker;
+use super::FieldIssue;
+
 /// What draws the camera's frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -112,5 +115,68 @@ impl CameraConfig {
             jitter_angle_deg: 0.0,
             ..self.clone()
         }
+    }
+}
+
+impl CameraConfig {
+    /// Push a [`FieldIssue`] (path `sensing.camera.<field>`) for every invalid field.
+    pub fn validate(&self, out: &mut Vec<FieldIssue>) {
+        let mut c = Checker {
+            prefix: "sensing.camera",
+            out,
+        };
+        c.positive("altitude_m", self.altitude_m);
+        if !(self.fov_deg.is_finite() && self.fov_deg > 0.0 && self.fov_deg < 180.0) {
+            c.push(
+                "fov_deg",
+                format!("must be in (0, 180), found {}", self.fov_deg),
+            );
+        }
+        for (field, px) in [("width_px", self.width_px), ("height_px", self.height_px)] {
+            if !(1..=8192).contains(&px) {
+                c.push(field, format!("must be in 1…8192, found {px}"));
+            }
+        }
+        c.positive("rate_hz", self.rate_hz);
+        if let Some(xy) = &self.position_xy_m {
+            c.finite("position_xy_m[0]", xy[0]);
+            c.finite("position_xy_m[1]", xy[1]);
+        }
+        for i in 0..3 {
+            c.non_negative(
+                &format!("attenuation_per_m[{i}]"),
+                self.attenuation_per_m[i],
+            );
+            let w = self.water_rgb[i];
+            if !(w.is_finite() && (0.0..=1.0).contains(&w)) {
+                c.push(
+                    &format!("water_rgb[{i}]"),
+                    format!("must be in 0…1, found {w}"),
+                );
+            }
+        }
+        for (field, v) in [
+            ("caustics_strength", self.caustics_strength),
+            ("caustics_speed_radps", self.caustics_speed_radps),
+            ("glare_strength", self.glare_strength),
+            ("noise_std", self.noise_std),
+            ("jitter_position_m", self.jitter_position_m),
+            ("jitter_angle_deg", self.jitter_angle_deg),
+        ] {
+            c.non_negative(field, v);
+        }
+        c.positive("caustics_scale_m", self.caustics_scale_m);
+        if !(self.sun_elevation_deg.is_finite()
+            && self.sun_elevation_deg > 0.0
+            && self.sun_elevation_deg <= 90.0)
+        {
+            c.push(
+                "sun_elevation_deg",
+                format!("must be in (0, 90], found {}", self.sun_elevation_deg),
+            );
+        }
+        c.finite("sun_azimuth_deg", self.sun_azimuth_deg);
+        c.finite("lens_k1", self.lens_k1);
+        c.finite("lens_k2", self.lens_k2);
     }
 }

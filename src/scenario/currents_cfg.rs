@@ -290,19 +290,19 @@ impl Default for GustsConfig {
 }
 
 /// Collects issues under a path prefix.
-struct Checker<'a> {
-    prefix: &'a str,
-    out: &'a mut Vec<FieldIssue>,
+pub(super) struct Checker<'a> {
+    pub(super) prefix: &'a str,
+    pub(super) out: &'a mut Vec<FieldIssue>,
 }
 
 impl Checker<'_> {
-    fn push(&mut self, field: &str, message: String) {
+    pub(super) fn push(&mut self, field: &str, message: String) {
         self.out.push(FieldIssue {
             path: format!("{}.{}", self.prefix, field),
             message,
         });
     }
-    fn finite(&mut self, field: &str, v: f64) -> bool {
+    pub(super) fn finite(&mut self, field: &str, v: f64) -> bool {
         if v.is_finite() {
             true
         } else {
@@ -310,17 +310,17 @@ impl Checker<'_> {
             false
         }
     }
-    fn positive(&mut self, field: &str, v: f64) {
+    pub(super) fn positive(&mut self, field: &str, v: f64) {
         if !(v.is_finite() && v > 0.0) {
             self.push(field, format!("must be positive, found {v}"));
         }
     }
-    fn non_negative(&mut self, field: &str, v: f64) {
+    pub(super) fn non_negative(&mut self, field: &str, v: f64) {
         if !(v.is_finite() && v >= 0.0) {
             self.push(field, format!("must be non-negative, found {v}"));
         }
     }
-    fn finite3(&mut self, field: &str, v: &[f64; 3]) {
+    pub(super) fn finite3(&mut self, field: &str, v: &[f64; 3]) {
         for (i, x) in v.iter().enumerate() {
             self.finite(&format!("{field}[{i}]"), *x);
         }

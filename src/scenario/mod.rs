@@ -693,6 +693,9 @@ pub struct OutputsConfig {
     pub trajectory: bool,
     /// Write a trajectory row every this many control steps (default 1).
     pub trajectory_every: u32,
+    /// Write every k-th camera frame with its labels into `frames/` (default: none); the
+    /// command line's `--frames-every` overrides it.
+    pub frames_every: Option<u32>,
 }
 
 impl Default for OutputsConfig {
@@ -700,6 +703,7 @@ impl Default for OutputsConfig {
         Self {
             trajectory: true,
             trajectory_every: 1,
+            frames_every: None,
         }
     }
 }

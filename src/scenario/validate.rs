@@ -85,6 +85,13 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
             "must be at least 1 (a row every this many control steps)",
         ));
     }
+    if scenario.outputs.frames_every == Some(0) {
+        issues.push(FieldIssue::new(
+            "outputs.frames_every",
+            "must be at least 1 (every this many camera frames)",
+        ));
+    }
+    scenario.sensing.camera.validate(&mut issues);
     check_formation(scenario, &mut issues);
     check_variants(scenario, &mut issues);
     scenario.currents.validate(&mut issues);

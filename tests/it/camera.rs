@@ -215,6 +215,37 @@ fn frames_command_writes_images_with_coco_yolo_and_ground_truth() {
                 .map(|c| (i32::from(p[c]) - i32::from(palette[k][c])).pow(2))
                 .sum();
             assert!(d2 < 90 * 90, "{stem} robot {k}: pixel {p:?} at ({x}, {y})");
+            // The box holds the whole robot as drawn (shell and jet pods): its grey, unsaturated
+            // pixels are inside; a band 2–5 px outside holds only the odd grey pixel of the
+            // floor (a box 2 px too small would leave a whole ring of shell out there).
+            let (bx0, by0) = ((r[1] - r[3] / 2.0) * 320.0, (r[2] - r[4] / 2.0) * 320.0);
+            let (bx1, by1) = ((r[1] + r[3] / 2.0) * 320.0, (r[2] + r[4] / 2.0) * 320.0);
+            let greyish = |p: [u8; 3]| {
+                let (mx, mn) = (p.iter().max().unwrap(), p.iter().min().unwrap());
+                f64::from(mx - mn) < 0.12 * f64::from(*mx)
+            };
+            let (mut inside, mut outside) = (0, 0);
+            for y in (by0 - 5.0).max(0.0) as u32..((by1 + 5.0) as u32).min(320) {
+                for x in (bx0 - 5.0).max(0.0) as u32..((bx1 + 5.0) as u32).min(320) {
+                    let (fx, fy) = (f64::from(x) + 0.5, f64::from(y) + 0.5);
+                    let gap = (bx0 - fx).max(fx - bx1).max(by0 - fy).max(fy - by1);
+                    if greyish(img.get_pixel(x, y).0) {
+                        if gap <= 0.0 {
+                            inside += 1;
+                        } else if gap >= 2.0 {
+                            outside += 1;
+                        }
+                    }
+                }
+            }
+            assert!(
+                inside > 50,
+                "{stem} robot {k}: {inside} grey pixels in its box"
+            );
+            assert!(
+                outside * 8 < inside,
+                "{stem} robot {k}: {outside} grey pixels outside its box, {inside} inside"
+            );
         }
     }
     let coco = json(&d.join("coco.json"));

@@ -128,6 +128,50 @@ pub struct Scene<'a> {
     pub frame_index: u64,
 }
 
+/// Points on the outline of a robot as drawn (its dome and the rims of its four water-jet pods,
+/// which reach beyond the shell), for tight label boxes: shell centre `position_m`, heading
+/// `yaw_rad`, shell radius `radius_m`.
+pub fn robot_outline_points(
+    position_m: &Vector3<f64>,
+    yaw_rad: f64,
+    radius_m: f64,
+) -> Vec<Vector3<f64>> {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, TAU};
+    let r = radius_m;
+    let mut pts = Vec::with_capacity(4 * 2 * 24 + 72 * 7);
+    for i in 0..=6 {
+        let lat = FRAC_PI_2 * f64::from(i) / 6.0;
+        for k in 0..72 {
+            let a = TAU * f64::from(k) / 72.0;
+            pts.push(
+                position_m + r * Vector3::new(lat.cos() * a.cos(), lat.cos() * a.sin(), lat.sin()),
+            );
+        }
+    }
+    for leg in 0..4 {
+        let heading = yaw_rad + FRAC_PI_4 + f64::from(leg) * FRAC_PI_2;
+        let axis = position_m
+            + r * Vector3::new(
+                scene::POD_RADIAL * heading.cos(),
+                scene::POD_RADIAL * heading.sin(),
+                scene::POD_Z,
+            );
+        for dz in [-scene::POD_HALF_HEIGHT, scene::POD_HALF_HEIGHT] {
+            for k in 0..24 {
+                let a = TAU * f64::from(k) / 24.0;
+                pts.push(
+                    axis + r * Vector3::new(
+                        scene::POD_RADIUS * a.cos(),
+                        scene::POD_RADIUS * a.sin(),
+                        dz,
+                    ),
+                );
+            }
+        }
+    }
+    pts
+}
+
 /// The marker colour of robot `robot_index` (0-based), sRGB: yellow and red as in the paper's
 /// pool runs, then colours far from both, from each other and from the water's blues.
 pub fn marker_rgb(robot_index: usize) -> [u8; 3] {

@@ -7,6 +7,13 @@ use super::mesh::{Instance, Material, MeshKind};
 use super::{linear_rgb, BodyKind, SceneBody, DECK_HEIGHT_M, SHELL_RGB};
 use crate::scenario::PoolBounds;
 
+/// A robot's water-jet pods, in shell radii: distance of their axes from the centre, their
+/// radius, half-height and the height of their middle (below the centre).
+pub(crate) const POD_RADIAL: f64 = 1.18;
+pub(crate) const POD_RADIUS: f64 = 0.13;
+pub(crate) const POD_HALF_HEIGHT: f64 = 0.17;
+pub(crate) const POD_Z: f64 = -0.5;
+
 /// How far the deck reaches beyond the pool, m (past any view from the altitudes we fly).
 const DECK_MARGIN_M: f64 = 200.0;
 /// Depth of the backdrop that stands for the bottomless open water, m below the surface.
@@ -162,8 +169,8 @@ pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
                 batches.push(
                     MeshKind::Cylinder,
                     &(turn
-                        * translation(1.18 * r, 0.0, -0.5 * r)
-                        * scaling(0.13 * r, 0.13 * r, 0.34 * r)),
+                        * translation(POD_RADIAL * r, 0.0, POD_Z * r)
+                        * scaling(POD_RADIUS * r, POD_RADIUS * r, 2.0 * POD_HALF_HEIGHT * r)),
                     dark,
                     Material::Dark,
                     [0.0; 3],
