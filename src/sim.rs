@@ -326,14 +326,14 @@ impl<'a> Simulation<'a> {
 
         // control: (estimates, horizons) => commands
         let mut statuses = Vec::with_capacity(robots.len());
-        for i in 0..robots.len() {
+        for (i, horizon) in horizons.iter().enumerate() {
             let neighbours = neighbours_of(i, &estimates, model);
             let input = ControlInput {
                 t_s,
                 period_s,
                 robot: &estimates.robots[i],
                 avoidance_radius_m: model.robots[i].plant.avoidance_radius_m,
-                reference: &horizons[i],
+                reference: horizon,
                 neighbours: &neighbours,
                 last_force_n: self.data.last_force_n[i],
             };
@@ -493,8 +493,8 @@ impl<'a> Simulation<'a> {
         // actuate: (commands, yaw) => applied wrenches
         let mut wrenches = Vec::with_capacity(n);
         let mut saturated = Vec::with_capacity(n);
-        for i in 0..n {
-            let a = d.actuators[i].actuate(&d.commands[i], states[i].yaw_rad, dt_s);
+        for ((actuator, command), state) in d.actuators.iter_mut().zip(&d.commands).zip(&states) {
+            let a = actuator.actuate(command, state.yaw_rad, dt_s);
             wrenches.push((a.force_world_n, a.torque_z_nm));
             saturated.push(a.saturated);
         }
