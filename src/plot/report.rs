@@ -112,8 +112,13 @@ const RUN_COLS: &[(&str, &str)] = &[
     ("contacts", "contacts"),
     ("wall contacts", "wall_contacts"),
     ("min clearance (m)", "min_clearance_m"),
+    ("tracker recall", "tracker.recall"),
+    ("tracker RMSE (m)", "tracker.rmse_m"),
     ("wall time (s)", "wall_time_s"),
 ];
+
+/// The most camera frames a report shows.
+pub(crate) const MAX_REPORT_FRAMES: usize = 4;
 
 fn scenario_block(out: &mut String, data: &RunData) {
     let s = &data.scenario;
@@ -183,6 +188,52 @@ fn animation(out: &mut String, gif: &Path) -> Result<(), PlotError> {
     Ok(())
 }
 
+/// Up to [`MAX_REPORT_FRAMES`] of the run's camera frames (`frames/images/`), spread evenly
+/// from the first to the last.
+fn camera_frames(out: &mut String, run_dir: &Path) -> Result<(), PlotError> {
+    let images = run_dir.join("frames").join("images");
+    let Ok(entries) = std::fs::read_dir(&images) else {
+        return Ok(());
+    };
+    let mut files: Vec<_> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Ok(());
+    }
+    let n = files.len();
+    let shown = n.min(MAX_REPORT_FRAMES);
+    let mut picks: Vec<usize> = (0..shown)
+        .map(|k| {
+            if shown > 1 {
+                k * (n - 1) / (shown - 1)
+            } else {
+                0
+            }
+        })
+        .collect();
+    picks.dedup();
+    out.push_str("<h2>Camera frames</h2>");
+    for i in picks {
+        let name = files[i]
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .to_string();
+        let _ = write!(
+            out,
+            "<figure><img alt=\"{}\" src=\"{}\"><figcaption>UAV camera frame {} (labels in \
+             frames/labels, frames/gt and frames/coco.json).</figcaption></figure>",
+            esc(&name),
+            data_uri(&files[i], "image/png")?,
+            esc(name.trim_end_matches(".png"))
+        );
+    }
+    Ok(())
+}
+
 fn page(title: &str, body: &str) -> String {
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\
@@ -221,6 +272,9 @@ pub(crate) fn write_single(
     b.push_str("<h2>Figures</h2>");
     figures(&mut b, written)?;
     animation(&mut b, gif)?;
+    if let Some(run_dir) = path.parent() {
+        camera_frames(&mut b, run_dir)?;
+    }
     std::fs::write(path, page(&data.scenario.name, &b)).map_err(io_err(path))
 }
 

@@ -177,12 +177,15 @@ fn browser_check(html: &Path) -> Option<BrowserCheck> {
 }
 
 /// Image files a report in `dir` must show: every PNG under `dir` (its plots, and for a
-/// scenario with variants the variants' plots too) and `dir/run.gif`.
+/// scenario with variants the variants' plots too) and `dir/run.gif`; camera frames
+/// (`frames/`) are counted apart.
 fn image_files(dir: &Path) -> Vec<PathBuf> {
     fn walk(d: &Path, out: &mut Vec<PathBuf>) {
         for e in std::fs::read_dir(d).unwrap() {
             let p = e.unwrap().path();
-            if p.is_dir() {
+            if p.is_dir() && p.file_name().is_some_and(|n| n == "frames") {
+                continue;
+            } else if p.is_dir() {
                 walk(&p, out);
             } else if p.extension().is_some_and(|x| x == "png") {
                 out.push(p);
@@ -229,8 +232,34 @@ fn assert_report_shown(dir: &Path) {
         check.problems
     );
     let files = image_files(dir);
+    // Camera frames: up to four of frames/images, each at its own size.
+    let frames_dir = dir.join("frames/images");
+    let frames: Vec<PathBuf> = std::fs::read_dir(&frames_dir)
+        .map(|rd| rd.map(|e| e.unwrap().path()).collect())
+        .unwrap_or_default();
+    let is_frame = |alt: &str| frames.iter().any(|f| f.file_name().unwrap() == alt);
+    let shown_frames: Vec<_> = check
+        .images
+        .iter()
+        .filter(|(alt, _, _)| is_frame(alt))
+        .collect();
     assert_eq!(
-        check.images.len(),
+        shown_frames.len(),
+        frames.len().min(4),
+        "{:?}",
+        check.images
+    );
+    for (alt, w, h) in &shown_frames {
+        let (fw, fh) = image::image_dimensions(frames_dir.join(alt)).unwrap();
+        assert_eq!((*w, *h), (u64::from(fw), u64::from(fh)), "{alt}");
+    }
+    let check_images: Vec<_> = check
+        .images
+        .iter()
+        .filter(|(alt, _, _)| !is_frame(alt))
+        .collect();
+    assert_eq!(
+        check_images.len(),
         files.len(),
         "{}: the report shows {} images, the run wrote {} image files: {:?} vs {files:?}",
         dir.display(),
@@ -262,6 +291,38 @@ fn assert_report_shown(dir: &Path) {
 #[test]
 fn report_of_a_run_shows_every_plot_in_chromium() {
     let (_tmp, dir) = shoal_run("scenarios/paper/fig14_pool_single.toml", "3");
+    assert_report_shown(&dir);
+}
+
+#[test]
+fn report_of_a_camera_run_shows_its_frames_in_chromium() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let out = Command::new(env!("CARGO_BIN_EXE_shoal"))
+        .args(["run", "--quiet", "--frames-every", "5"])
+        .args([
+            "--set",
+            "duration_s=3",
+            "--set",
+            "sensing.camera.width_px=256",
+        ])
+        .args(["--set", "sensing.camera.height_px=256", "--out"])
+        .arg(&dir)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pool_formation.toml"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 31 frames at 10 Hz over 3 s, every 5th kept: 7, of which the report shows 4.
+    assert_eq!(
+        std::fs::read_dir(dir.join("frames/images"))
+            .unwrap()
+            .count(),
+        7
+    );
     assert_report_shown(&dir);
 }
 
