@@ -14,6 +14,7 @@
 //! | `/<obstacle>/pose` | `geometry_msgs/msg/PoseStamped` | obstacle row |
 //! | `/camera/image/compressed` | `sensor_msgs/msg/CompressedImage` | frame (if `frames/`) |
 //! | `/camera/camera_info` | `sensor_msgs/msg/CameraInfo` | frame (if `frames/`) |
+//! | `/<body>/camera_fix` | `geometry_msgs/msg/PointStamped` | accepted fix (if `tracker.csv`) |
 //!
 //! Odometry follows REP 105: pose in `world`, twist in the body frame (`child_frame_id`), i.e.
 //! the world velocity rotated by −yaw; the yaw rate is the backward difference of the logged yaw.
@@ -166,6 +167,57 @@ pub fn read_trajectory(path: &Path) -> Result<Vec<TrajectoryRecord>, McapError> 
             yaw_rad: num("yaw_rad")?,
             reference_m: vec3("ref_", "_m")?,
             command_n: vec3("f", "_n")?,
+        });
+    }
+    Ok(out)
+}
+
+/// One accepted camera fix of `tracker.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraFix {
+    /// Time of the frame, ns.
+    pub t_ns: u64,
+    /// Body id.
+    pub id: String,
+    /// The fix (world), m.
+    pub fix_m: Vector3<f64>,
+}
+
+/// The accepted (and restarting) fixes of `tracker.csv` (see [`crate::output::TRACKER_HEADER`]).
+pub fn read_camera_fixes(path: &Path) -> Result<Vec<CameraFix>, McapError> {
+    let text = fs::read_to_string(path).map_err(io_err(path))?;
+    let bad = |line: usize, reason: String| McapError::Parse {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| bad(1, format!("no column `{name}`")))
+    };
+    let (t, id, status) = (col("t_s")?, col("id")?, col("status")?);
+    let xyz = [col("fix_x_m")?, col("fix_y_m")?, col("fix_z_m")?];
+    let mut out = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        let cell = |i: usize| cells.get(i).map_or("", |c| c.trim());
+        if !matches!(cell(status), "accepted" | "restarted") {
+            continue;
+        }
+        let num = |i: usize| {
+            cell(i)
+                .parse::<f64>()
+                .map_err(|_| bad(n + 2, format!("not a number: `{}`", cell(i))))
+        };
+        let t_s = num(t)?;
+        out.push(CameraFix {
+            t_ns: (t_s.max(0.0) * 1e9).round() as u64,
+            id: cell(id).to_string(),
+            fix_m: Vector3::new(num(xyz[0])?, num(xyz[1])?, num(xyz[2])?),
         });
     }
     Ok(out)
@@ -648,6 +700,13 @@ fn camera_info_cdr(f: &CameraFrame) -> Vec<u8> {
 pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
     let rows = read_trajectory(&dir.join("trajectory.csv"))?;
     let frames = read_frames(dir)?;
+    let tracker = dir.join("tracker.csv");
+    let fixes = if tracker.is_file() {
+        read_camera_fixes(&tracker)?
+    } else {
+        Vec::new()
+    };
+    let mut fixes = fixes.into_iter().peekable();
     let path = dir.join("run.mcap");
     let partial = dir.join("run.mcap.partial");
     let file = fs::File::create(&partial).map_err(io_err(&partial))?;
@@ -676,6 +735,11 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
         // Frames at or before this step go first, so log times never decrease.
         while let Some(f) = frames.next_if(|f| f.t_ns <= t_ns) {
             write_frame(&mut log, &f)?;
+        }
+        while let Some(f) = fixes.next_if(|f| f.t_ns <= t_ns) {
+            let topic = format!("/{}/camera_fix", f.id);
+            let data = point_stamped_cdr(f.t_ns, &f.fix_m);
+            log.write(&topic, point_stamped_schema, f.t_ns, &data)?;
         }
         log.write("/clock", clock_schema, t_ns, &clock_cdr(t_ns))?;
         log.write("/tf", tf_schema, t_ns, &tf_cdr(&step))?;
@@ -706,6 +770,15 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
     }
     for f in frames {
         write_frame(&mut log, &f)?;
+    }
+    for f in fixes {
+        let topic = format!("/{}/camera_fix", f.id);
+        log.write(
+            &topic,
+            point_stamped_schema,
+            f.t_ns,
+            &point_stamped_cdr(f.t_ns, &f.fix_m),
+        )?;
     }
     log.w.finish()?;
     drop(log);

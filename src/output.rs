@@ -99,21 +99,22 @@ pub struct TrajectoryRow<'a> {
 pub const TRAJECTORY_HEADER: &str = "t_s,id,kind,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps,yaw_rad,\
 ref_x_m,ref_y_m,ref_z_m,fx_n,fy_n,fz_n,current_x_mps,current_y_mps,current_z_mps";
 
-/// Streams `trajectory.csv` into `trajectory.csv.partial`; [`TrajectoryWriter::finish`] renames it.
-pub struct TrajectoryWriter {
+/// Streams a CSV file into `<name>.partial`; [`CsvStream::finish`] renames it, so a file under
+/// its final name is always whole.
+pub struct CsvStream {
     out: BufWriter<File>,
     partial: PathBuf,
     path: PathBuf,
     rows: u64,
 }
 
-impl TrajectoryWriter {
-    /// Start `path` (the header is written at once).
-    pub fn create(path: &Path) -> Result<Self, OutputError> {
+impl CsvStream {
+    /// Start `path` with its `header` line.
+    pub fn create(path: &Path, header: &str) -> Result<Self, OutputError> {
         let partial = tmp_path(path, "partial");
         let file = File::create(&partial).map_err(io_err(&partial))?;
         let mut out = BufWriter::new(file);
-        writeln!(out, "{TRAJECTORY_HEADER}").map_err(io_err(&partial))?;
+        writeln!(out, "{header}").map_err(io_err(&partial))?;
         Ok(Self {
             out,
             partial,
@@ -122,17 +123,8 @@ impl TrajectoryWriter {
         })
     }
 
-    /// Append one row (fixed-precision numbers, so equal runs give equal bytes).
-    pub fn row(&mut self, r: &TrajectoryRow<'_>) -> Result<(), OutputError> {
-        let mut line = String::with_capacity(200);
-        use std::fmt::Write as _;
-        let _ = write!(line, "{:.4},{},{}", r.t_s, r.id, r.kind);
-        push_vec(&mut line, Some(r.position_m), 6);
-        push_vec(&mut line, Some(r.velocity_mps), 6);
-        let _ = write!(line, ",{:.6}", r.yaw_rad);
-        push_vec(&mut line, r.reference_m, 6);
-        push_vec(&mut line, r.command_n, 6);
-        push_vec(&mut line, Some(r.current_mps), 6);
+    /// Append one line (without its newline).
+    pub fn line(&mut self, line: &str) -> Result<(), OutputError> {
         writeln!(self.out, "{line}").map_err(io_err(&self.partial))?;
         self.rows += 1;
         Ok(())
@@ -154,6 +146,94 @@ impl TrajectoryWriter {
         fs::rename(&self.partial, &self.path).map_err(io_err(&self.path))?;
         Ok(self.path)
     }
+}
+
+/// Streams `trajectory.csv` (see [`CsvStream`]).
+pub struct TrajectoryWriter {
+    csv: CsvStream,
+}
+
+impl TrajectoryWriter {
+    /// Start `path` (the header is written at once).
+    pub fn create(path: &Path) -> Result<Self, OutputError> {
+        Ok(Self {
+            csv: CsvStream::create(path, TRAJECTORY_HEADER)?,
+        })
+    }
+
+    /// Append one row (fixed-precision numbers, so equal runs give equal bytes).
+    pub fn row(&mut self, r: &TrajectoryRow<'_>) -> Result<(), OutputError> {
+        let mut line = String::with_capacity(200);
+        use std::fmt::Write as _;
+        let _ = write!(line, "{:.4},{},{}", r.t_s, r.id, r.kind);
+        push_vec(&mut line, Some(r.position_m), 6);
+        push_vec(&mut line, Some(r.velocity_mps), 6);
+        let _ = write!(line, ",{:.6}", r.yaw_rad);
+        push_vec(&mut line, r.reference_m, 6);
+        push_vec(&mut line, r.command_n, 6);
+        push_vec(&mut line, Some(r.current_mps), 6);
+        self.csv.line(&line)
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.csv.rows()
+    }
+
+    /// Flush the rows so far to disk without ending the file.
+    pub fn flush(&mut self) -> Result<(), OutputError> {
+        self.csv.flush()
+    }
+
+    /// Flush and move the file to its final name.
+    pub fn finish(self) -> Result<PathBuf, OutputError> {
+        self.csv.finish()
+    }
+}
+
+/// Header of `tracker.csv` (camera runs): one row per body per camera frame.
+pub const TRACKER_HEADER: &str =
+    "t_s,id,kind,status,fix_x_m,fix_y_m,fix_z_m,pixel_u,pixel_v,true_x_m,true_y_m,true_z_m,error_m";
+
+/// One row of `tracker.csv`: what the vision tracker made of one body in one frame.
+#[derive(Debug, Clone, Copy)]
+pub struct TrackerRow<'a> {
+    /// Time of the frame, s.
+    pub t_s: f64,
+    /// Body id.
+    pub id: &'a str,
+    /// `robot` or `obstacle`.
+    pub kind: &'a str,
+    /// `accepted`, `restarted`, `missed`, `rejected-<reason>` or `outlier`.
+    pub status: &'a str,
+    /// The tracker's fix (world, m), if any.
+    pub fix_m: Option<Vector3<f64>>,
+    /// The detection's pixel, if it saw anything.
+    pub pixel_px: Option<[f64; 2]>,
+    /// The body's true position, m.
+    pub true_m: Vector3<f64>,
+}
+
+/// The CSV line of `r` (fixed precision; empty fields for what is absent).
+pub fn tracker_line(r: &TrackerRow<'_>) -> String {
+    use std::fmt::Write as _;
+    let mut line = String::with_capacity(160);
+    let _ = write!(line, "{:.4},{},{},{}", r.t_s, r.id, r.kind, r.status);
+    push_vec(&mut line, r.fix_m, 6);
+    match r.pixel_px {
+        Some([u, v]) => {
+            let _ = write!(line, ",{u:.3},{v:.3}");
+        }
+        None => line.push_str(",,"),
+    }
+    push_vec(&mut line, Some(r.true_m), 6);
+    match r.fix_m {
+        Some(f) => {
+            let _ = write!(line, ",{:.6}", (f - r.true_m).xy().norm());
+        }
+        None => line.push(','),
+    }
+    line
 }
 
 fn push_vec(line: &mut String, v: Option<Vector3<f64>>, decimals: usize) {

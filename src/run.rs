@@ -11,10 +11,10 @@ use serde::Serialize;
 
 use crate::frames::FrameDataset;
 use crate::metrics::{PairSummary, RobotSummary};
-use crate::output::{self, OutputError, TrajectoryRow, TrajectoryWriter};
+use crate::output::{self, CsvStream, OutputError, TrackerRow, TrajectoryRow, TrajectoryWriter};
 use crate::scenario::Scenario;
 use crate::sim::SimError;
-use crate::sim::{CapturedFrame, Simulation, StepRecord};
+use crate::sim::{CapturedFrame, FrameObservation, Simulation, StepRecord};
 
 /// Why a run could not be carried out.
 #[derive(Debug, thiserror::Error)]
@@ -193,6 +193,15 @@ pub fn run_scenario(
     let frames_every = options
         .frames_every
         .or(scenario.outputs.frames_every.map(u64::from));
+    let mut tracker_csv = if scenario.sensing.mode == crate::scenario::SensingMode::Camera {
+        sim.keep_observations();
+        Some(CsvStream::create(
+            &out_dir.join("tracker.csv"),
+            output::TRACKER_HEADER,
+        )?)
+    } else {
+        None
+    };
     let mut frames = match frames_every {
         Some(k) => {
             sim.record_frames(k)?;
@@ -243,6 +252,14 @@ pub fn run_scenario(
             stop = Some((RunStatus::Failed, fault.to_string()));
             break;
         }
+        if let Some(csv) = tracker_csv.as_mut() {
+            let observations = sim.take_observations();
+            if let Err(e) = write_observations(csv, &observations, &robot_ids, &obstacle_ids) {
+                tracing::error!(error = %e, "cannot write tracker.csv; stopping the run");
+                stop = Some((RunStatus::Failed, e.to_string()));
+                break;
+            }
+        }
         if let Some(ds) = frames.as_mut() {
             if let Err(e) = write_frames(ds, sim.take_frames()) {
                 tracing::error!(error = %e, "cannot write a camera frame; stopping the run");
@@ -292,9 +309,58 @@ pub fn run_scenario(
     );
     // Whatever happened, leave the trajectory so far and the summary readable.
     let finish = writer.map(TrajectoryWriter::finish).transpose();
+    let finish_tracker = tracker_csv.map(CsvStream::finish).transpose();
     output::write_json(&summary_path, &summary)?;
     finish?;
+    finish_tracker?;
     Ok(summary)
+}
+
+fn write_observations(
+    csv: &mut CsvStream,
+    observations: &[FrameObservation],
+    robot_ids: &[String],
+    obstacle_ids: &[String],
+) -> Result<(), OutputError> {
+    use crate::sensing::{ObservationStatus, RejectReason};
+    for o in observations {
+        let bodies = o
+            .report
+            .robots
+            .iter()
+            .zip(robot_ids)
+            .map(|(b, id)| (b, id, "robot"));
+        let bodies = bodies.chain(
+            o.report
+                .obstacles
+                .iter()
+                .zip(obstacle_ids)
+                .map(|(b, id)| (b, id, "obstacle")),
+        );
+        for (k, (b, id, kind)) in bodies.enumerate() {
+            let status = match b.status {
+                ObservationStatus::Accepted => "accepted",
+                ObservationStatus::Restarted => "restarted",
+                ObservationStatus::Missed => "missed",
+                ObservationStatus::Outlier { .. } => "outlier",
+                ObservationStatus::Rejected(RejectReason::Area) => "rejected-area",
+                ObservationStatus::Rejected(RejectReason::Template) => "rejected-template",
+                ObservationStatus::Rejected(RejectReason::OffPlane) => "rejected-off-plane",
+                ObservationStatus::Rejected(RejectReason::Occluded) => "rejected-occluded",
+            };
+            let seen = !matches!(b.status, ObservationStatus::Missed);
+            csv.line(&output::tracker_line(&TrackerRow {
+                t_s: o.report.t_s,
+                id,
+                kind,
+                status,
+                fix_m: b.fix_m,
+                pixel_px: seen.then(|| [b.detection.pixel_px.x, b.detection.pixel_px.y]),
+                true_m: o.truth_m.get(k).copied().unwrap_or_default(),
+            }))?;
+        }
+    }
+    Ok(())
 }
 
 fn write_frames(ds: &mut FrameDataset, frames: Vec<CapturedFrame>) -> Result<(), OutputError> {

@@ -32,7 +32,8 @@ use crate::planning::Reference;
 use crate::scenario::SensingMode;
 use crate::scenario::{ObstacleShape, Scenario};
 use crate::sensing::{
-    scene_bodies, CameraModel, Estimates, FrameSource, ObservationStatus, RenderError, Sensing,
+    scene_bodies, CameraModel, Estimates, FrameReport, FrameSource, ObservationStatus, RenderError,
+    Sensing,
 };
 use crate::world::{BodyState, PairKind, World, WorldError};
 
@@ -45,6 +46,17 @@ pub enum SimError {
     /// The camera's renderer could not start.
     #[error("cannot start the camera renderer: {0}")]
     Camera(#[from] RenderError),
+}
+
+/// What the tracker made of one camera frame, with the truth to judge it by (camera mode).
+#[derive(Debug, Clone)]
+pub struct FrameObservation {
+    /// Frame number in the run.
+    pub index: u64,
+    /// The tracker's and the filters' outcome per body (robots, then obstacles).
+    pub report: FrameReport,
+    /// Every body's true position at the frame (robots, then obstacles), m.
+    pub truth_m: Vec<Vector3<f64>>,
 }
 
 /// A camera frame kept for the outputs, with what it shows.
@@ -118,6 +130,9 @@ struct CameraLoop {
     /// Keep every k-th frame for [`Simulation::take_frames`].
     record_every: Option<u64>,
     recorded: Vec<CapturedFrame>,
+    /// Keep every frame's tracker report for [`Simulation::take_observations`].
+    keep_observations: bool,
+    observations: Vec<FrameObservation>,
     stats: TrackerStats,
     /// The first error of the frame source; the camera stops there.
     fault: Option<String>,
@@ -138,6 +153,8 @@ impl CameraLoop {
             track,
             record_every: None,
             recorded: Vec::new(),
+            keep_observations: false,
+            observations: Vec::new(),
             stats: TrackerStats::default(),
             fault: None,
         })
@@ -239,6 +256,24 @@ impl<'a> Simulation<'a> {
         };
         cam.record_every = Some(every.max(1));
         Ok(())
+    }
+
+    /// Keep every camera frame's tracker report for [`take_observations`](Self::take_observations)
+    /// (camera mode; otherwise there are none).
+    pub fn keep_observations(&mut self) {
+        if let Some(cam) = self.data.camera.as_mut() {
+            cam.keep_observations = true;
+        }
+    }
+
+    /// The tracker reports kept since the last call (see
+    /// [`keep_observations`](Self::keep_observations)).
+    pub fn take_observations(&mut self) -> Vec<FrameObservation> {
+        self.data
+            .camera
+            .as_mut()
+            .map(|c| std::mem::take(&mut c.observations))
+            .unwrap_or_default()
     }
 
     /// The frames kept since the last call (see [`record_frames`](Self::record_frames)).
@@ -438,6 +473,13 @@ impl<'a> Simulation<'a> {
             .chain(obstacles.iter())
             .map(|s| s.position_m)
             .collect();
+        if cam.keep_observations {
+            cam.observations.push(FrameObservation {
+                index,
+                report: report.clone(),
+                truth_m: truth.clone(),
+            });
+        }
         let st = &mut cam.stats;
         st.frames += 1;
         for (k, obs) in report

@@ -126,6 +126,18 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
         std::fs::write(frames.join(format!("gt/{i:06}.json")), gt.to_string()).unwrap();
     }
 
+    // A fake tracker.csv: one accepted fix and one miss of the first robot.
+    let robot_id = scenario.robot_id(0);
+    std::fs::write(
+        tmp.path().join("tracker.csv"),
+        format!(
+            "{}\n0.5000,{robot_id},robot,accepted,0.25,0.5,-0.36,10,20,0.25,0.5,-0.5,0.0\n\
+             1.5000,{robot_id},robot,missed,,,,,,0.3,0.5,-0.5,\n",
+            shoal::output::TRACKER_HEADER
+        ),
+    )
+    .unwrap();
+
     let path = shoal::mcap_log::write_mcap(tmp.path()).unwrap();
     assert_eq!(path, tmp.path().join("run.mcap"));
     let bytes = std::fs::read(&path).unwrap();
@@ -189,7 +201,7 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
     let robots: Vec<&Row> = rows.iter().filter(|r| r.kind == "robot").collect();
     let obstacles: Vec<&Row> = rows.iter().filter(|r| r.kind == "obstacle").collect();
     assert!(!robots.is_empty() && !obstacles.is_empty());
-    let robot_id = robots[0].id.clone();
+    assert_eq!(robots[0].id, robot_id);
     let obstacle_id = obstacles[0].id.clone();
 
     let expected_schemas = [
@@ -215,6 +227,10 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
         (
             "/camera/camera_info".to_string(),
             "sensor_msgs/msg/CameraInfo",
+        ),
+        (
+            format!("/{robot_id}/camera_fix"),
+            "geometry_msgs/msg/PointStamped",
         ),
     ];
     assert_eq!(
@@ -246,6 +262,7 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
     assert_eq!(counts[&format!("/{obstacle_id}/pose")], obstacles.len());
     assert_eq!(counts["/camera/image/compressed"], 2);
     assert_eq!(counts["/camera/camera_info"], 2);
+    assert_eq!(counts[&format!("/{robot_id}/camera_fix")], 1);
     assert!(tf_sizes.iter().all(|&k| k as usize == rows.len() / steps));
 
     // Decode a few Odometry and WrenchStamped messages by hand.

@@ -112,7 +112,9 @@ fn fig17_closes_the_loop_through_the_camera_tracker_and_filter() {
         ],
     )
     .unwrap();
-    let summary = run(&s);
+    let tmp = tempfile::tempdir().unwrap();
+    let summary = run_scenario(&s, tmp.path(), RunOptions::default()).unwrap();
+    assert!(summary.complete);
     assert_eq!(summary.contacts, 0);
     for p in summary.pairs.iter().filter(|p| p.b.starts_with("obstacle")) {
         assert!(
@@ -131,4 +133,25 @@ fn fig17_closes_the_loop_through_the_camera_tracker_and_filter() {
     assert!(t.recall >= 0.99, "recall {}", t.recall);
     assert!(t.rmse_m <= 0.01, "rmse {}", t.rmse_m);
     assert_eq!(t.id_switches, 0);
+    // tracker.csv: one row per body per frame; its accepted fixes give the summary's numbers.
+    let csv = std::fs::read_to_string(tmp.path().join("tracker.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 3 * 401);
+    let errors: Vec<f64> = rows
+        .iter()
+        .filter(|r| r[3] == "accepted" || r[3] == "restarted")
+        .map(|r| r[12].parse::<f64>().unwrap())
+        .collect();
+    let recall = errors.len() as f64 / rows.len() as f64;
+    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    assert!(
+        (recall - t.recall).abs() < 1e-12,
+        "{recall} vs {}",
+        t.recall
+    );
+    assert!((rmse - t.rmse_m).abs() < 1e-6, "{rmse} vs {}", t.rmse_m);
 }
