@@ -139,12 +139,9 @@ fn main() -> ExitCode {
             seed,
             set,
         } => {
-            let scenario = match load(&file, seed, &set) {
+            let scenario = match load_or_report(&file, seed, &set) {
                 Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(EXIT_BAD_INPUT);
-                }
+                Err(code) => return code,
             };
             let interrupt = Arc::new(AtomicBool::new(false));
             let flag = Arc::clone(&interrupt);
@@ -195,12 +192,9 @@ fn main() -> ExitCode {
             no_plots,
             frames_every,
         } => {
-            let scenario = match load(&file, seed, &set) {
+            let scenario = match load_or_report(&file, seed, &set) {
                 Ok(s) => s,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(EXIT_BAD_INPUT);
-                }
+                Err(code) => return code,
             };
             if let Some(bad) = dump_qp.iter().find(|d| d.robot_index(&scenario).is_none()) {
                 eprintln!(
@@ -262,6 +256,18 @@ fn load(
         });
     }
     load_scenario(file, &overrides)
+}
+
+/// [`load`], with a bad file reported on stderr as the bad-input exit status.
+fn load_or_report(
+    file: &std::path::Path,
+    seed: Option<u64>,
+    set: &[Override],
+) -> Result<Scenario, ExitCode> {
+    load(file, seed, set).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_BAD_INPUT)
+    })
 }
 
 fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {

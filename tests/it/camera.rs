@@ -149,14 +149,21 @@ fn tracker_on_rendered_fig17_frames_meets_recall_accuracy_and_identity() {
     assert_eq!(s.switches, 0);
 }
 
-fn shoal() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
+use crate::shoal;
+
+/// `shoal frames` on fig17 at 320² into a fresh folder; returns it.
+fn frames_cli(extra: &[&str]) -> (tempfile::TempDir, std::process::Output) {
+    frames_cli_env(&[], extra)
 }
 
-/// `shoal frames` on fig17 into a fresh folder; returns it.
-fn frames_cli(extra: &[&str]) -> (tempfile::TempDir, std::process::Output) {
+/// [`frames_cli`] with these environment variables.
+fn frames_cli_env(
+    env: &[(&str, &str)],
+    extra: &[&str],
+) -> (tempfile::TempDir, std::process::Output) {
     let dir = tempfile::tempdir().unwrap();
     let out = shoal()
+        .envs(env.iter().copied())
         .arg("frames")
         .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
         .arg("--out")
@@ -298,30 +305,25 @@ fn the_same_seed_gives_byte_identical_frame_datasets() {
 #[test]
 fn run_frames_every_saves_frames_beside_the_run() {
     let dir = tempfile::tempdir().unwrap();
-    let out = shoal()
-        .arg("run")
-        .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
-        .arg("--out")
-        .arg(dir.path())
-        .args([
-            "--no-plots",
-            "--frames-every",
-            "10",
-            "--set",
-            "duration_s=2",
-        ])
-        .args([
-            "--set",
-            "sensing.camera.width_px=256",
-            "--set",
-            "sensing.camera.height_px=256",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        &mut shoal()
+            .arg("run")
+            .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
+            .arg("--out")
+            .arg(dir.path())
+            .args([
+                "--no-plots",
+                "--frames-every",
+                "10",
+                "--set",
+                "duration_s=2",
+            ])
+            .args([
+                "--set",
+                "sensing.camera.width_px=256",
+                "--set",
+                "sensing.camera.height_px=256",
+            ]),
     );
     // 21 frames at 10 Hz over 2 s (both ends): every 10th is 0, 10 and 20.
     let coco = json(&dir.path().join("frames/coco.json"));
@@ -338,19 +340,11 @@ fn run_frames_every_saves_frames_beside_the_run() {
 #[test]
 fn no_adapter_is_a_clear_error_with_wgpu_and_a_fallback_with_auto() {
     // No Metal on Linux: the backend override leaves no adapter.
-    let (_dir, out) = {
-        let dir = tempfile::tempdir().unwrap();
-        let out = shoal()
-            .env("SHOAL_WGPU_BACKEND", "metal")
-            .arg("frames")
-            .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
-            .arg("--out")
-            .arg(dir.path())
-            .args(["--count", "1", "--set", "sensing.camera.renderer=\"wgpu\""])
-            .output()
-            .unwrap();
-        (dir, out)
-    };
+    let metal = [("SHOAL_WGPU_BACKEND", "metal")];
+    let (_dir, out) = frames_cli_env(
+        &metal,
+        &["--count", "1", "--set", "sensing.camera.renderer=\"wgpu\""],
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("no GPU adapter"), "{stderr}");
@@ -360,17 +354,7 @@ fn no_adapter_is_a_clear_error_with_wgpu_and_a_fallback_with_auto() {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
 
-    let dir = tempfile::tempdir().unwrap();
-    let out = shoal()
-        .env("SHOAL_WGPU_BACKEND", "metal")
-        .arg("frames")
-        .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
-        .arg("--out")
-        .arg(dir.path())
-        .args(["--count", "1", "--set", "sensing.camera.width_px=128"])
-        .args(["--set", "sensing.camera.height_px=128"])
-        .output()
-        .unwrap();
+    let (dir, out) = frames_cli_env(&metal, &["--count", "1"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains("CPU ray caster"), "{stderr}");

@@ -10,9 +10,7 @@ use shoal::check::assertions::Outcome;
 use shoal::check::{self, CheckOptions};
 use shoal::scenario::load_scenario_str;
 
-fn shoal() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_shoal"))
-}
+use crate::shoal;
 
 fn repo(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p)

@@ -1,13 +1,10 @@
 //! The `shoal` binary as a user drives it: exit statuses, outputs, determinism, partial runs.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-fn shoal() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_shoal"))
-}
+use crate::shoal;
 
 fn repo(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
@@ -27,12 +24,7 @@ fn scenario_files(dir: &str) -> Vec<PathBuf> {
 fn validate_accepts_every_shipped_scenario() {
     let files = scenario_files("scenarios");
     assert!(files.len() >= 3, "expected the shipped scenarios");
-    let out = shoal().arg("validate").args(&files).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::run_ok(&mut shoal().arg("validate").args(&files));
 }
 
 #[test]
@@ -72,17 +64,12 @@ fn every_bad_scenario_exits_2_with_a_located_message_and_no_panic() {
 }
 
 fn run_to(dir: &Path, file: &str, extra: &[&str]) -> std::process::Output {
-    let out = shoal()
-        .args(["run", "--quiet", "--out"])
-        .arg(dir)
-        .arg(repo(file))
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = crate::run_ok(
+        &mut shoal()
+            .args(["run", "--quiet", "--out"])
+            .arg(dir)
+            .arg(repo(file))
+            .args(extra),
     );
     out
 }

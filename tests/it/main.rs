@@ -1,5 +1,25 @@
 //! The one integration-test binary of shoal; each file is a topic.
 
+use std::process::{Command, Output};
+
+/// The `shoal` binary under test.
+pub fn shoal() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_shoal"))
+}
+
+/// Runs `cmd` and asserts that it succeeded (its stderr in the message); returns its output.
+pub fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("cannot start {cmd:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 mod camera;
 mod check;
 mod cli;

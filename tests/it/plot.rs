@@ -236,23 +236,18 @@ fn cli_no_plots_then_plot_subcommand() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper/fig14_pool_single.toml");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
-        .args([
-            "run",
-            "--quiet",
-            "--no-plots",
-            "--set",
-            "duration_s=3",
-            "--out",
-        ])
-        .arg(&dir)
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        &mut crate::shoal()
+            .args([
+                "run",
+                "--quiet",
+                "--no-plots",
+                "--set",
+                "duration_s=3",
+                "--out",
+            ])
+            .arg(&dir)
+            .arg(&file),
     );
     assert!(dir.join("summary.json").exists());
     assert!(
@@ -260,19 +255,10 @@ fn cli_no_plots_then_plot_subcommand() {
         "--no-plots still plotted"
     );
     assert!(!dir.join("plots").exists());
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
-        .args(["plot"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::run_ok(&mut crate::shoal().args(["plot"]).arg(&dir));
     check_dir(&dir, &[], &[]);
     // A folder that is not a run is an error, not a panic.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_shoal"))
+    let out = crate::shoal()
         .args(["plot"])
         .arg(tmp.path())
         .output()

@@ -204,18 +204,13 @@ fn shoal_run(file: &str, seconds: &str) -> (tempfile::TempDir, PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
-    let out = Command::new(env!("CARGO_BIN_EXE_shoal"))
-        .args(["run", "--quiet", "--set"])
-        .arg(format!("duration_s={seconds}"))
-        .arg("--out")
-        .arg(&dir)
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        &mut crate::shoal()
+            .args(["run", "--quiet", "--set"])
+            .arg(format!("duration_s={seconds}"))
+            .arg("--out")
+            .arg(&dir)
+            .arg(&file),
     );
     (tmp, dir)
 }
@@ -298,23 +293,18 @@ fn report_of_a_run_shows_every_plot_in_chromium() {
 fn report_of_a_camera_run_shows_its_frames_in_chromium() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    let out = Command::new(env!("CARGO_BIN_EXE_shoal"))
-        .args(["run", "--quiet", "--frames-every", "5"])
-        .args([
-            "--set",
-            "duration_s=3",
-            "--set",
-            "sensing.camera.width_px=256",
-        ])
-        .args(["--set", "sensing.camera.height_px=256", "--out"])
-        .arg(&dir)
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pool_formation.toml"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        &mut crate::shoal()
+            .args(["run", "--quiet", "--frames-every", "5"])
+            .args([
+                "--set",
+                "duration_s=3",
+                "--set",
+                "sensing.camera.width_px=256",
+            ])
+            .args(["--set", "sensing.camera.height_px=256", "--out"])
+            .arg(&dir)
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pool_formation.toml")),
     );
     // 31 frames at 10 Hz over 3 s, every 5th kept: 7, of which the report shows 4.
     assert_eq!(
