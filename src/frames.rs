@@ -183,8 +183,10 @@ struct CameraJson {
     intrinsics: [[f64; 3]; 3],
     /// Row-major 4×4 world_from_camera.
     world_from_camera: [[f64; 4]; 4],
-    /// Row-major 3×4 P = K [R | t] with [R | t] = camera_from_world.
+    /// Row-major 3×4 P = K [R | t] with [R | t] = camera_from_world (the pinhole part).
     pixel_from_world: [[f64; 4]; 3],
+    /// Radial lens distortion [k1, k2] applied after P in normalised coordinates (zeros: none).
+    distortion_k: [f64; 2],
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -218,6 +220,7 @@ fn camera_json(camera: &CameraModel) -> CameraJson {
         intrinsics: std::array::from_fn(|r| std::array::from_fn(|c| k[(r, c)])),
         world_from_camera: std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)])),
         pixel_from_world: std::array::from_fn(|r| std::array::from_fn(|c| p[(r, c)])),
+        distortion_k: camera.lens_k,
     }
 }
 

@@ -60,8 +60,8 @@ pub struct CameraConfig {
     /// Standard deviation of the sensor noise per channel, fraction of full scale (0.012, about
     /// 3 grey levels); 0 turns it off.
     pub noise_std: f64,
-    /// Radial lens distortion k1 (0: off). With distortion on, `CameraModel::pixel_from_world`
-    /// gives the undistorted pixel; `render::distort_pixel` maps it onto the image.
+    /// Radial lens distortion k1 (0: off): the nominal `CameraModel` carries it, so
+    /// `pixel_from_world` gives the pixel the distorted image shows a point at.
     pub lens_k1: f64,
     /// Radial lens distortion k2 (0: off).
     pub lens_k2: f64,

@@ -4,7 +4,9 @@
 //! the optical axis. The nominal camera looks along world −z with image right = world +x and
 //! image up = world +y, so an image reads like a map of the pool with north (+y) up. Refraction
 //! at the water surface is not modelled: rays are straight, and `world_from_pixel` takes the
-//! depth of the plane to intersect (the robots' pressure sensors give it).
+//! depth of the plane to intersect (the robots' pressure sensors give it). With radial lens
+//! distortion (`lens_k`), pixels are where the distorted image shows a point:
+//! x_d = x_u (1 + k1 r² + k2 r⁴) in normalised coordinates.
 
 use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3,
@@ -25,6 +27,8 @@ pub struct CameraModel {
     pub height_px: u32,
     /// Pose of the camera in the world: maps camera-frame points to world points.
     pub world_from_camera: Isometry3<f64>,
+    /// Radial lens distortion (k1, k2); zeros for an ideal pinhole.
+    pub lens_k: [f64; 2],
 }
 
 impl CameraModel {
@@ -34,12 +38,14 @@ impl CameraModel {
             Some(p) => [p.length_m / 2.0, p.width_m / 2.0],
             None => [0.0, 0.0],
         });
-        Self::looking_down(
+        let mut camera = Self::looking_down(
             Vector3::new(xy[0], xy[1], config.altitude_m),
             config.fov_deg.to_radians(),
             config.width_px,
             config.height_px,
-        )
+        );
+        camera.lens_k = [config.lens_k1, config.lens_k2];
+        camera
     }
 
     /// A camera at `position_m` looking straight down, horizontal field of view `fov_rad`.
@@ -65,7 +71,35 @@ impl CameraModel {
                 Translation3::from(position_m),
                 UnitQuaternion::from_rotation_matrix(&r),
             ),
+            lens_k: [0.0, 0.0],
         }
+    }
+
+    /// Where the lens moves the ideal (pinhole) pixel `px`.
+    pub fn distort(&self, px: &Vector2<f64>) -> Vector2<f64> {
+        let [k1, k2] = self.lens_k;
+        if k1 == 0.0 && k2 == 0.0 {
+            return *px;
+        }
+        let x = (px - self.principal_px) / self.focal_px;
+        let r2 = x.norm_squared();
+        self.principal_px + x * (self.focal_px * (1.0 + k1 * r2 + k2 * r2 * r2))
+    }
+
+    /// The ideal (pinhole) pixel that the lens moves to `px`: the inverse of
+    /// [`distort`](Self::distort), by fixed-point iteration.
+    pub fn undistort(&self, px: &Vector2<f64>) -> Vector2<f64> {
+        let [k1, k2] = self.lens_k;
+        if k1 == 0.0 && k2 == 0.0 {
+            return *px;
+        }
+        let xd = (px - self.principal_px) / self.focal_px;
+        let mut xu = xd;
+        for _ in 0..20 {
+            let r2 = xu.norm_squared();
+            xu = xd / (1.0 + k1 * r2 + k2 * r2 * r2);
+        }
+        self.principal_px + xu * self.focal_px
     }
 
     /// The same camera displaced by `offset_m` and turned by small angles (roll, pitch, yaw), rad,
@@ -107,14 +141,15 @@ impl CameraModel {
         if p_c.z <= 1e-12 {
             return None;
         }
-        Some(Vector2::new(
+        Some(self.distort(&Vector2::new(
             self.principal_px.x + self.focal_px * p_c.x / p_c.z,
             self.principal_px.y + self.focal_px * p_c.y / p_c.z,
-        ))
+        )))
     }
 
     /// The world point at height `z_world_m` seen at pixel `px`, or `None` if the ray misses it.
     pub fn world_from_pixel(&self, px: &Vector2<f64>, z_world_m: f64) -> Option<Vector3<f64>> {
+        let px = self.undistort(px);
         let dir_c = Vector3::new(
             (px.x - self.principal_px.x) / self.focal_px,
             (px.y - self.principal_px.y) / self.focal_px,
@@ -141,6 +176,26 @@ impl CameraModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_distorting_lens_round_trips_and_moves_the_corners_inward() {
+        let mut cam =
+            CameraModel::looking_down(Vector3::new(1.65, 1.1, 4.0), 60f64.to_radians(), 1024, 1024);
+        let corner = Vector3::new(3.3, 2.2, -0.5);
+        let pinhole = cam.pixel_from_world(&corner).unwrap();
+        cam.lens_k = [-0.12, 0.02];
+        let barrel = cam.pixel_from_world(&corner).unwrap();
+        assert!((barrel - cam.principal_px).norm() < (pinhole - cam.principal_px).norm() - 5.0);
+        for p in [
+            corner,
+            Vector3::new(1.65, 1.1, -0.3),
+            Vector3::new(0.1, 2.1, -1.0),
+        ] {
+            let px = cam.pixel_from_world(&p).unwrap();
+            let back = cam.world_from_pixel(&px, p.z).unwrap();
+            assert!((back - p).norm() < 1e-9, "{p} -> {px} -> {back}");
+        }
+    }
 
     #[test]
     fn pixel_and_world_round_trip() {

@@ -361,3 +361,45 @@ fn no_adapter_is_a_clear_error_with_wgpu_and_a_fallback_with_auto() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("raycast"));
     assert!(dir.path().join("images/000000.png").is_file());
 }
+
+#[test]
+fn with_lens_distortion_labels_and_tracker_follow_the_lens() {
+    // Barrel distortion moves the pool's corners by ~15 px at 512²: labels and fixes that
+    // ignored it would be off by centimetres near the edges.
+    let scenario = fig17(&[
+        set("sensing.camera.width_px", "512"),
+        set("sensing.camera.height_px", "512"),
+        set("sensing.camera.renderer", "\"wgpu\""),
+        set("sensing.camera.lens_k1", "-0.12"),
+        set("sensing.camera.lens_k2", "0.02"),
+    ]);
+    let frames = frames_of(&scenario, 12.0);
+    // Labels: each robot's centre pixel shows its marker on the distorted image.
+    let palette = shoal::scenario::MARKER_PALETTE_RGB;
+    for f in frames.iter().step_by(20) {
+        let labels = shoal::frames::labels_for(&f.camera, &f.bodies);
+        for (k, l) in labels.iter().take(2).enumerate() {
+            let p = f
+                .image
+                .get_pixel(l.centre_px[0] as u32, l.centre_px[1] as u32)
+                .0;
+            let d2: i32 = (0..3)
+                .map(|c| (i32::from(p[c]) - i32::from(palette[k][c])).pow(2))
+                .sum();
+            assert!(d2 < 90 * 90, "frame {} robot {k}: {p:?}", f.index);
+        }
+    }
+    let mut tracked = scenario.clone();
+    tracked.sensing.mode = shoal::scenario::SensingMode::Camera;
+    let s = track(&tracked, &frames);
+    let recall = s.accepted as f64 / s.sightings as f64;
+    let rmse_m = (s.sq_err_m2 / s.accepted.max(1) as f64).sqrt();
+    println!(
+        "lens: recall {recall:.4}, RMSE {:.2} mm, {:?}",
+        rmse_m * 1e3,
+        s.per_body
+    );
+    assert!(recall >= 0.98, "recall {recall}");
+    assert!(rmse_m <= 0.01, "RMSE {rmse_m} m");
+    assert_eq!(s.switches, 0);
+}

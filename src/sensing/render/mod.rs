@@ -179,7 +179,8 @@ pub fn marker_rgb(robot_index: usize) -> [u8; 3] {
 }
 
 /// The world → clip matrix of `camera` in wgpu's conventions (x right, y up, depth 0…1): its
-/// clip-space x/w, y/w map to exactly [`CameraModel::pixel_from_world`]'s pixel.
+/// clip-space x/w, y/w map to exactly [`CameraModel::pixel_from_world`]'s pinhole pixel (before
+/// any lens distortion, which the post pass adds).
 pub fn clip_from_world(camera: &CameraModel) -> Matrix4<f64> {
     let (w, h) = (f64::from(camera.width_px), f64::from(camera.height_px));
     let (f, c) = (camera.focal_px, camera.principal_px);
@@ -198,20 +199,20 @@ pub fn clip_from_world(camera: &CameraModel) -> Matrix4<f64> {
 /// Where the radial lens distortion (k1, k2) moves the undistorted pixel `px`: the pixel the
 /// rendered image shows it at, x_d = x_u (1 + k1 r² + k2 r⁴) in normalised coordinates.
 pub fn distort_pixel(camera: &CameraModel, k1: f64, k2: f64, px: &Vector2<f64>) -> Vector2<f64> {
-    let x = (px - camera.principal_px) / camera.focal_px;
-    let r2 = x.norm_squared();
-    camera.principal_px + x * (camera.focal_px * (1.0 + k1 * r2 + k2 * r2 * r2))
+    CameraModel {
+        lens_k: [k1, k2],
+        ..*camera
+    }
+    .distort(px)
 }
 
 /// The inverse of [`distort_pixel`] (fixed-point iteration, as the post shader does it).
 pub fn undistort_pixel(camera: &CameraModel, k1: f64, k2: f64, px: &Vector2<f64>) -> Vector2<f64> {
-    let xd = (px - camera.principal_px) / camera.focal_px;
-    let mut xu = xd;
-    for _ in 0..20 {
-        let r2 = xu.norm_squared();
-        xu = xd / (1.0 + k1 * r2 + k2 * r2 * r2);
+    CameraModel {
+        lens_k: [k1, k2],
+        ..*camera
     }
-    camera.principal_px + xu * camera.focal_px
+    .undistort(px)
 }
 
 fn srgb_to_linear(c: u8) -> f64 {
