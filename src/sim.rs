@@ -440,6 +440,11 @@ impl<'a> Simulation<'a> {
             .collect();
         let index = cam.frame;
         cam.frame += 1;
+        let keep = cam.record_every.is_some_and(|k| index % k == 0);
+        if !cam.track && !keep {
+            // Filming only: draw just the frames that are kept.
+            return;
+        }
         let bodies = scene_bodies(model, &robots, &obstacles);
         let taken_by = cam.source.camera_for_frame(&cam.camera, index);
         let image = match cam
@@ -453,7 +458,7 @@ impl<'a> Simulation<'a> {
                 return;
             }
         };
-        if cam.record_every.is_some_and(|k| index % k == 0) {
+        if keep {
             cam.recorded.push(CapturedFrame {
                 index,
                 t_s,
