@@ -14,8 +14,13 @@
 //!                  │                                                │ pairs (parry)
 //!                  └────────────────► metrics ◄─────────────────────┘
 //!                                       │
-//!                                    output / run
+//!                      output / run / frames / plot / mcap_log / check
 //! ```
+//!
+//! In `camera` mode, sensing is the paper's UAV loop: the world is rendered by wgpu
+//! ([`sensing::render`], on a GPU or Mesa's software rasterizers), the vision tracker
+//! ([`sensing::Tracker`]) finds each body in the frame, and an Appendix A Kalman filter per body
+//! ([`sensing::TrackFilter`]) gives planning and control all they know.
 //!
 //! One control step of [`sim::Simulation::step`]:
 //!
@@ -28,6 +33,7 @@
 //!   actuate   (commands, yaw)             => applied wrenches
 //!   physics   (wrenches, currents)        => world at t + dt, pair distances (parry)
 //!   measure   (world, pairs, wrenches)    => metrics
+//!   camera    (world truth, when a frame is due) => frame => tracker fixes => filters
 //! ```
 //!
 //! The validated [`scenario::Scenario`] is immutable; all mutable state lives in
