@@ -106,6 +106,7 @@ fn main() -> Result<()> {
     let fig12 = run_file("scenarios/paper/fig12_formation.toml")?;
     let fig14 = run_file("scenarios/paper/fig14_pool_single.toml")?;
     let fig17 = run_file("scenarios/paper/fig17_pool_formation.toml")?;
+    let main_job = run_file("scenarios/pool_formation.toml")?;
 
     let mut md = String::new();
     writeln!(
@@ -233,6 +234,21 @@ fn main() -> Result<()> {
         s17.robots[0].path_excess_ratio.map(pct).unwrap_or_default(),
         s17.robots[1].path_excess_ratio.map(pct).unwrap_or_default(),
         fig17.command()
+    )?;
+    // The same run with the UAV camera, tracker and filters in the loop (the paper's setup).
+    let sm = main_job.get("")?;
+    let tracker = sm
+        .tracker
+        .with_context(|| "the main job reports no tracker".to_string())?;
+    writeln!(
+        md,
+        "| Fig 17 / Table 4 (pool), camera in the loop | min distances robot-1 / robot-2 to the obstacle (> 45 cm); tracker | 69.6 / 73.5 cm | {:.1} / {:.1} cm; recall {:.1} %, RMSE {:.1} mm over {} frames | {} |",
+        100.0 * pair(sm, "robot-1", "obstacle-1")?.min_distance_m,
+        100.0 * pair(sm, "robot-2", "obstacle-1")?.min_distance_m,
+        100.0 * tracker.recall,
+        1000.0 * tracker.rmse_m,
+        tracker.frames,
+        main_job.command()
     )?;
 
     writeln!(
