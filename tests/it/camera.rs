@@ -119,6 +119,16 @@ fn track(scenario: &Scenario, frames: &[CapturedFrame]) -> Score {
     score
 }
 
+/// [`track`] with `scenario` switched to camera mode; with its recall and RMSE, m.
+fn track_in_camera_mode(scenario: &Scenario, frames: &[CapturedFrame]) -> (Score, f64, f64) {
+    let mut tracked = scenario.clone();
+    tracked.sensing.mode = shoal::scenario::SensingMode::Camera;
+    let s = track(&tracked, frames);
+    let recall = s.accepted as f64 / s.sightings as f64;
+    let rmse_m = (s.sq_err_m2 / s.accepted.max(1) as f64).sqrt();
+    (s, recall, rmse_m)
+}
+
 #[test]
 fn tracker_on_rendered_fig17_frames_meets_recall_accuracy_and_identity() {
     // The bodies fly the truth-driven run; the camera renders it at 1024² with the default
@@ -129,11 +139,7 @@ fn tracker_on_rendered_fig17_frames_meets_recall_accuracy_and_identity() {
         set("sensing.camera.renderer", "\"wgpu\""),
     ]);
     let frames = frames_of(&scenario, 40.0);
-    let mut tracked = scenario.clone();
-    tracked.sensing.mode = shoal::scenario::SensingMode::Camera;
-    let s = track(&tracked, &frames);
-    let recall = s.accepted as f64 / s.sightings as f64;
-    let rmse_m = (s.sq_err_m2 / s.accepted.max(1) as f64).sqrt();
+    let (s, recall, rmse_m) = track_in_camera_mode(&scenario, &frames);
     println!(
         "{} frames: recall {:.4}, RMSE {:.2} mm, worst {:.2} mm, {} switches; per body [accepted, missed, rejected, outlier] {:?}",
         frames.len(),
@@ -389,11 +395,7 @@ fn with_lens_distortion_labels_and_tracker_follow_the_lens() {
             assert!(d2 < 90 * 90, "frame {} robot {k}: {p:?}", f.index);
         }
     }
-    let mut tracked = scenario.clone();
-    tracked.sensing.mode = shoal::scenario::SensingMode::Camera;
-    let s = track(&tracked, &frames);
-    let recall = s.accepted as f64 / s.sightings as f64;
-    let rmse_m = (s.sq_err_m2 / s.accepted.max(1) as f64).sqrt();
+    let (s, recall, rmse_m) = track_in_camera_mode(&scenario, &frames);
     println!(
         "lens: recall {recall:.4}, RMSE {:.2} mm, {:?}",
         rmse_m * 1e3,

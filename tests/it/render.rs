@@ -31,6 +31,20 @@ fn renderer(config: &CameraConfig, seed: u64) -> Renderer {
     Renderer::new(config, seed).unwrap_or_else(|e| panic!("no renderer: {e}"))
 }
 
+/// `body` alone in the pool at t = 0, frame 0.
+fn render_one(r: &mut Renderer, body: &SceneBody, camera: &CameraModel) -> image::RgbImage {
+    r.render(
+        &Scene {
+            pool: Some(POOL),
+            bodies: std::slice::from_ref(body),
+            t_s: 0.0,
+            frame_index: 0,
+        },
+        camera,
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
 fn robot(index: usize, x: f64, y: f64, z: f64, yaw: f64) -> SceneBody {
     SceneBody {
         kind: BodyKind::Robot,
@@ -181,17 +195,7 @@ fn a_marker_disc_covers_its_analytic_area() {
         body.radius_m = radius_m;
         body.marker_radius_m = radius_m * MARKER_HALF_ANGLE_DEG.to_radians().sin();
         let camera = CameraModel::nominal(&config, Some(&POOL));
-        let img = r
-            .render(
-                &Scene {
-                    pool: Some(POOL),
-                    bodies: std::slice::from_ref(&body),
-                    t_s: 0.0,
-                    frame_index: 0,
-                },
-                &camera,
-            )
-            .unwrap();
+        let img = render_one(&mut r, &body, &camera);
         // The marker's rim is a horizontal circle: under a nadir camera it projects to a
         // circle of radius f ρ / (h − z) about the projection of its centre.
         let centre = marker_centre(&body);
@@ -229,17 +233,7 @@ fn markers_appear_where_the_camera_model_projects_them() {
             (2.9, 0.4, -0.3),
         ] {
             let body = robot(1, x, y, z, 1.0);
-            let img = r
-                .render(
-                    &Scene {
-                        pool: Some(POOL),
-                        bodies: std::slice::from_ref(&body),
-                        t_s: 0.0,
-                        frame_index: 0,
-                    },
-                    &camera,
-                )
-                .unwrap();
+            let img = render_one(&mut r, &body, &camera);
             let want = camera.pixel_from_world(&marker_centre(&body)).unwrap();
             let found = pixels_where(&img, want, 40.0, is_red);
             assert!(
@@ -273,17 +267,7 @@ fn lens_distortion_moves_markers_where_distort_pixel_says() {
     let mut r = renderer(&distorted, 3);
     let camera = CameraModel::nominal(&config, Some(&POOL));
     let body = robot(1, 3.1, 2.05, -0.2, 0.0);
-    let img = r
-        .render(
-            &Scene {
-                pool: Some(POOL),
-                bodies: std::slice::from_ref(&body),
-                t_s: 0.0,
-                frame_index: 0,
-            },
-            &camera,
-        )
-        .unwrap();
+    let img = render_one(&mut r, &body, &camera);
     let pinhole = camera.pixel_from_world(&marker_centre(&body)).unwrap();
     let want = distort_pixel(&camera, k1, k2, &pinhole);
     assert!(
