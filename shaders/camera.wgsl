@@ -43,7 +43,7 @@ struct Frame {
     caustics: vec4<f32>,
     // x: length, y: width, z: depth, m; w: 1 for a pool, 0 for open water.
     pool: vec4<f32>,
-    // x: unused; y: tile texture period, m; zw: caustic offset, m.
+    // x: refractive index of the water (1: straight rays); y: tile texture period, m; zw: caustic offset, m.
     misc: vec4<f32>,
     // Surface waves: xy wave vector, rad/m; z: slope amplitude; w: phase now, rad.
     wave0: vec4<f32>,
@@ -191,13 +191,41 @@ struct VertexOut {
     @location(4) @interpolate(flat, either) marker: vec4<f32>,
 };
 
+// Where the ray from the camera to the submerged point p, bent at the flat surface z = 0 by
+// Snell's law (sin θ_air = n sin θ_water), crosses the surface: the camera sees p there
+// (CameraModel::surface_point; Newton from the straight ray's crossing).
+fn seen_at(p: vec3<f32>) -> vec3<f32> {
+    let c = frame.camera_pos.xyz;
+    let n = frame.misc.x;
+    let h = c.z;
+    let d = -p.z;
+    let along = p.xy - c.xy;
+    let reach = length(along);
+    if n <= 1.0 || h <= 0.0 || d <= 0.0 || reach < 1e-6 {
+        return p;
+    }
+    var x = reach * h / (h + d);
+    for (var i = 0; i < 6; i++) {
+        let a = sqrt(x * x + h * h);
+        let r = reach - x;
+        let b = sqrt(r * r + d * d);
+        let f = x / a - n * r / b;
+        let df = h * h / (a * a * a) + n * d * d / (b * b * b);
+        x = clamp(x - f / df, 0.0, reach);
+    }
+    return vec3<f32>(c.xy + along * (x / reach), 0.0);
+}
+
 @vertex
 fn vs_scene(v: VertexIn) -> VertexOut {
     let world_from_local = mat4x4<f32>(v.m0, v.m1, v.m2, v.m3);
     let normal_from_local = mat3x3<f32>(v.n0.xyz, v.n1.xyz, v.n2.xyz);
     let world = world_from_local * vec4<f32>(v.position, 1.0);
     var out: VertexOut;
-    out.clip = frame.clip_from_world * world;
+    // Drawn where it is seen through the surface; depth-tested by its true distance.
+    let true_clip = frame.clip_from_world * world;
+    let seen_clip = frame.clip_from_world * vec4<f32>(seen_at(world.xyz), 1.0);
+    out.clip = vec4<f32>(seen_clip.xy / seen_clip.w * true_clip.w, true_clip.z, true_clip.w);
     out.world = world.xyz;
     out.normal = normal_from_local * v.normal;
     out.local = v.position;

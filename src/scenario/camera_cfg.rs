@@ -39,6 +39,9 @@ pub struct CameraConfig {
     pub rate_hz: f64,
     /// What draws the frames (`auto`): the wgpu renderer, or the CPU ray caster.
     pub renderer: FrameRenderer,
+    /// Refractive index of the water relative to the air (1.333); rays bend at the surface
+    /// (z = 0) for the renderer, the labels and the tracker alike. 1 gives straight rays.
+    pub refractive_index: f64,
     /// Beer–Lambert attenuation coefficient of the water per channel (r, g, b), 1/m
     /// ([0.35, 0.06, 0.035], clear pool water); zeros turn attenuation and haze off.
     pub attenuation_per_m: [f64; 3],
@@ -83,6 +86,7 @@ impl Default for CameraConfig {
             height_px: 1024,
             rate_hz: 10.0,
             renderer: FrameRenderer::Auto,
+            refractive_index: 1.333,
             attenuation_per_m: [0.35, 0.06, 0.035],
             water_rgb: [0.03, 0.30, 0.40],
             caustics_strength: 0.6,
@@ -138,6 +142,12 @@ impl CameraConfig {
             }
         }
         c.positive("rate_hz", self.rate_hz);
+        if !(self.refractive_index.is_finite() && (1.0..=3.0).contains(&self.refractive_index)) {
+            c.push(
+                "refractive_index",
+                format!("must be in 1…3, found {}", self.refractive_index),
+            );
+        }
         if let Some(xy) = &self.position_xy_m {
             c.finite("position_xy_m[0]", xy[0]);
             c.finite("position_xy_m[1]", xy[1]);

@@ -2,9 +2,11 @@
 //!
 //! Frames: the camera frame has x to the image's right, y to the image's bottom and z along
 //! the optical axis. The nominal camera looks along world −z with image right = world +x and
-//! image up = world +y, so an image reads like a map of the pool with north (+y) up. Refraction
-//! at the water surface is not modelled: rays are straight, and `world_from_pixel` takes the
-//! depth of the plane to intersect (the robots' pressure sensors give it). With radial lens
+//! image up = world +y, so an image reads like a map of the pool with north (+y) up. Rays bend
+//! at the flat water surface (z = 0) by Snell's law with the water's `refractive_index` (1.333;
+//! 1 for straight rays): a submerged point is seen where its refracted ray leaves the surface.
+//! `world_from_pixel` takes the depth of the plane to intersect (the robots' pressure sensors
+//! give it). With radial lens
 //! distortion (`lens_k`), pixels are where the distorted image shows a point:
 //! x_d = x_u (1 + k1 r² + k2 r⁴) in normalised coordinates.
 
@@ -29,6 +31,8 @@ pub struct CameraModel {
     pub world_from_camera: Isometry3<f64>,
     /// Radial lens distortion (k1, k2); zeros for an ideal pinhole.
     pub lens_k: [f64; 2],
+    /// Refractive index of the water below z = 0 relative to the air (1: straight rays).
+    pub refractive_index: f64,
 }
 
 impl CameraModel {
@@ -45,6 +49,7 @@ impl CameraModel {
             config.height_px,
         );
         camera.lens_k = [config.lens_k1, config.lens_k2];
+        camera.refractive_index = config.refractive_index;
         camera
     }
 
@@ -72,7 +77,56 @@ impl CameraModel {
                 UnitQuaternion::from_rotation_matrix(&r),
             ),
             lens_k: [0.0, 0.0],
+            refractive_index: 1.0,
         }
+    }
+
+    /// Where the ray from the camera to the submerged point `p_world_m` crosses the water
+    /// surface (z = 0): the point the camera sees it through (Snell: sin θ_air = n sin θ_water).
+    /// Points at or above the surface, or a camera below it, are their own.
+    pub fn surface_point(&self, p_world_m: &Vector3<f64>) -> Vector3<f64> {
+        let c = self.world_from_camera.translation.vector;
+        let (h, d, n) = (c.z, -p_world_m.z, self.refractive_index);
+        let along = (p_world_m - c).xy();
+        let reach = along.norm();
+        if h <= 0.0 || d <= 0.0 || n == 1.0 || reach < 1e-12 {
+            // Straight: where the straight ray crosses the surface (or the point itself).
+            if h > 0.0 && d > 0.0 {
+                let s = h / (h + d);
+                return Vector3::new(c.x + along.x * s, c.y + along.y * s, 0.0);
+            }
+            return *p_world_m;
+        }
+        // f(x) = sin θ_air − n sin θ_water along the plan line from the camera's foot to the
+        // point rises from < 0 at x = 0 to > 0 at x = reach: Newton, kept inside by bisection.
+        let f = |x: f64| {
+            x / (x * x + h * h).sqrt() - n * (reach - x) / ((reach - x).powi(2) + d * d).sqrt()
+        };
+        let df = |x: f64| {
+            h * h / (x * x + h * h).powf(1.5) + n * d * d / ((reach - x).powi(2) + d * d).powf(1.5)
+        };
+        let (mut lo, mut hi) = (0.0, reach);
+        let mut x = reach * h / (h + d);
+        for _ in 0..60 {
+            let fx = f(x);
+            if fx > 0.0 {
+                hi = x;
+            } else {
+                lo = x;
+            }
+            let step = fx / df(x);
+            if step.abs() < 1e-14 * reach.max(1.0) {
+                break;
+            }
+            let next = x - step;
+            x = if next > lo && next < hi {
+                next
+            } else {
+                0.5 * (lo + hi)
+            };
+        }
+        let s = x / reach;
+        Vector3::new(c.x + along.x * s, c.y + along.y * s, 0.0)
     }
 
     /// Where the lens moves the ideal (pinhole) pixel `px`.
@@ -135,9 +189,15 @@ impl CameraModel {
 
     /// The pixel (u, v) where world point `p_world_m` projects, or `None` behind the camera.
     pub fn pixel_from_world(&self, p_world_m: &Vector3<f64>) -> Option<Vector2<f64>> {
+        let seen = self.surface_point(p_world_m);
+        let seen = if p_world_m.z < 0.0 && self.refractive_index != 1.0 {
+            seen
+        } else {
+            *p_world_m
+        };
         let p_c = self
             .world_from_camera
-            .inverse_transform_point(&Point3::from(*p_world_m));
+            .inverse_transform_point(&Point3::from(seen));
         if p_c.z <= 1e-12 {
             return None;
         }
@@ -155,8 +215,24 @@ impl CameraModel {
             (px.y - self.principal_px.y) / self.focal_px,
             1.0,
         );
-        let dir_w = self.world_from_camera.rotation * dir_c;
-        let origin = self.world_from_camera.translation.vector;
+        let mut dir_w = (self.world_from_camera.rotation * dir_c).normalize();
+        let mut origin = self.world_from_camera.translation.vector;
+        let n = self.refractive_index;
+        if z_world_m < 0.0 && origin.z > 0.0 && n != 1.0 {
+            // To the surface, then bent into the water (Snell, in vector form).
+            if dir_w.z >= -1e-15 {
+                return None;
+            }
+            origin += dir_w * (-origin.z / dir_w.z);
+            let up = Vector3::z();
+            let cos_i = -dir_w.dot(&up);
+            let eta = 1.0 / n;
+            let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
+            if k < 0.0 {
+                return None;
+            }
+            dir_w = eta * dir_w + (eta * cos_i - k.sqrt()) * up;
+        }
         if dir_w.z.abs() < 1e-15 {
             return None;
         }
@@ -167,15 +243,58 @@ impl CameraModel {
         Some(origin + dir_w * s)
     }
 
-    /// Metres per pixel on the plane at height `z_world_m` under the nominal (nadir) view.
+    /// Metres per pixel on the plane at height `z_world_m` under the nominal (nadir) view (a
+    /// submerged plane looks nearer by its depth × (1 − 1/n)).
     pub fn metres_per_pixel_at(&self, z_world_m: f64) -> f64 {
-        (self.world_from_camera.translation.vector.z - z_world_m) / self.focal_px
+        let h = self.world_from_camera.translation.vector.z;
+        if z_world_m < 0.0 && h > 0.0 {
+            (h - z_world_m / self.refractive_index) / self.focal_px
+        } else {
+            (h - z_world_m) / self.focal_px
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn refraction_round_trips_and_obeys_snell() {
+        let mut cam =
+            CameraModel::looking_down(Vector3::new(1.65, 1.1, 4.0), 60f64.to_radians(), 1024, 1024);
+        cam.refractive_index = 1.333;
+        cam.lens_k = [-0.05, 0.0];
+        for p in [
+            Vector3::new(3.1, 2.0, -0.9),
+            Vector3::new(1.65, 1.1, -0.3),
+            Vector3::new(0.2, 0.3, -0.5),
+            Vector3::new(2.0, 1.0, 0.1),
+        ] {
+            let px = cam.pixel_from_world(&p).unwrap();
+            let back = cam.world_from_pixel(&px, p.z).unwrap();
+            assert!((back - p).norm() < 1e-9, "{p} -> {px} -> {back}");
+        }
+        // Snell at the surface point: sin θ_air = n sin θ_water.
+        let p = Vector3::new(3.0, 2.0, -0.8);
+        let s = cam.surface_point(&p);
+        let c = cam.world_from_camera.translation.vector;
+        let (air, water) = ((s - c).normalize(), (p - s).normalize());
+        let sin = |v: Vector3<f64>| v.xy().norm();
+        let gap = sin(air) - 1.333 * sin(water);
+        assert!(gap.abs() < 1e-12, "{gap}");
+        // A submerged point looks shallower: off-axis, it is seen farther from the nadir than
+        // with straight rays.
+        let straight = CameraModel {
+            refractive_index: 1.0,
+            ..cam
+        };
+        let nadir = cam.principal_px;
+        assert!(
+            (cam.pixel_from_world(&p).unwrap() - nadir).norm()
+                > (straight.pixel_from_world(&p).unwrap() - nadir).norm() + 5.0
+        );
+    }
 
     #[test]
     fn a_distorting_lens_round_trips_and_moves_the_corners_inward() {

@@ -91,14 +91,29 @@ struct Hit {
     rgb: [f64; 3],
 }
 
+/// The ray seen at pixel (u, v): through the lens, and bent into the water at the surface.
 fn ray(camera: &CameraModel, u: f64, v: f64) -> (Vector3<f64>, Vector3<f64>) {
+    let ideal = camera.undistort(&Vector2::new(u, v));
     let dir_c = Vector3::new(
-        (u - camera.principal_px.x) / camera.focal_px,
-        (v - camera.principal_px.y) / camera.focal_px,
+        (ideal.x - camera.principal_px.x) / camera.focal_px,
+        (ideal.y - camera.principal_px.y) / camera.focal_px,
         1.0,
     );
     let d = (camera.world_from_camera.rotation * dir_c).normalize();
-    (camera.world_from_camera.translation.vector, d)
+    let o = camera.world_from_camera.translation.vector;
+    let n = camera.refractive_index;
+    if n == 1.0 || o.z <= 0.0 || d.z >= 0.0 {
+        return (o, d);
+    }
+    // Everything drawn here is under water: start the ray at the surface, bent by Snell's law.
+    let at_surface = o + d * (-o.z / d.z);
+    let cos_i = -d.z;
+    let eta = 1.0 / n;
+    let k = (1.0 - eta * eta * (1.0 - cos_i * cos_i)).max(0.0);
+    (
+        at_surface,
+        eta * d + (eta * cos_i - k.sqrt()) * Vector3::z(),
+    )
 }
 
 fn shade(base: [u8; 3], n: &Vector3<f64>, ambient: f64) -> [f64; 3] {

@@ -162,7 +162,11 @@ fn every_shader_parses_and_validates_with_naga() {
 
 #[test]
 fn the_clip_matrix_agrees_with_pixel_from_world_in_f32() {
-    let nominal = CameraModel::nominal(&CameraConfig::default(), Some(&POOL));
+    // The matrix is the pinhole part (the vertex shader bends submerged points itself).
+    let nominal = CameraModel {
+        refractive_index: 1.0,
+        ..CameraModel::nominal(&CameraConfig::default(), Some(&POOL))
+    };
     let tilted = nominal.perturbed(
         Vector3::new(0.04, -0.03, 0.1),
         Vector3::new(0.02, -0.01, 0.3),
@@ -188,26 +192,51 @@ fn the_clip_matrix_agrees_with_pixel_from_world_in_f32() {
 
 #[test]
 fn a_marker_disc_covers_its_analytic_area() {
-    let config = CameraConfig::default().without_effects();
-    let mut r = renderer(&config, 1);
-    for (depth_m, radius_m) in [(-0.3, 0.15), (-0.8, 0.3)] {
-        let mut body = robot(1, 1.65, 1.1, depth_m, 0.4);
-        body.radius_m = radius_m;
-        body.marker_radius_m = radius_m * MARKER_HALF_ANGLE_DEG.to_radians().sin();
-        let camera = CameraModel::nominal(&config, Some(&POOL));
-        let img = render_one(&mut r, &body, &camera);
-        // The marker's rim is a horizontal circle: under a nadir camera it projects to a
-        // circle of radius f ρ / (h − z) about the projection of its centre.
-        let centre = marker_centre(&body);
-        let rim_m = body.marker_radius_m;
-        let radius_px = camera.focal_px * rim_m / (config.altitude_m - centre.z);
-        let want = std::f64::consts::PI * radius_px * radius_px;
-        let at = camera.pixel_from_world(&centre).unwrap();
-        let got = pixels_where(&img, at, 2.0 * radius_px, is_red).len() as f64;
-        assert!(
-            (got / want - 1.0).abs() < 0.01,
-            "depth {depth_m}: {got} px against {want:.1} px (radius {radius_px:.2} px)"
-        );
+    // With straight rays and through the refracting surface.
+    for n in [1.0, 1.333] {
+        let config = CameraConfig {
+            refractive_index: n,
+            ..CameraConfig::default().without_effects()
+        };
+        let mut r = renderer(&config, 1);
+        for (depth_m, radius_m) in [(-0.3, 0.15), (-0.8, 0.3)] {
+            let mut body = robot(1, 1.65, 1.1, depth_m, 0.4);
+            body.radius_m = radius_m;
+            body.marker_radius_m = radius_m * MARKER_HALF_ANGLE_DEG.to_radians().sin();
+            let camera = CameraModel::nominal(&config, Some(&POOL));
+            let img = render_one(&mut r, &body, &camera);
+            // The marker's rim is a horizontal circle of radius ρ at depth d: under a nadir camera
+            // at height h it projects to a circle of radius f tan θ about the projection of its
+            // centre, where the bent ray reaches it: h tan θ + d tan θ_w = ρ, sin θ = n sin θ_w.
+            let centre = marker_centre(&body);
+            let (rho, h, d, n) = (
+                body.marker_radius_m,
+                config.altitude_m,
+                -centre.z,
+                config.refractive_index,
+            );
+            let reach = |t: f64| h * t.tan() + d * (t.sin() / n).asin().tan() - rho;
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..100 {
+                let mid = 0.5 * (lo + hi);
+                if reach(mid) > 0.0 {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            let radius_px = camera.focal_px * lo.tan();
+            let want = std::f64::consts::PI * radius_px * radius_px;
+            let at = camera.pixel_from_world(&centre).unwrap();
+            let got = pixels_where(&img, at, 2.0 * radius_px, is_red).len() as f64;
+            // Straight rays: within 1 %. Bent rays: the vertex shader bends each vertex exactly
+            // but the rasterizer interpolates between them; measured −1.0 % (−0.4 % straight).
+            let tolerance = if n == 1.0 { 0.01 } else { 0.015 };
+            assert!(
+                (got / want - 1.0).abs() < tolerance,
+                "n {n} depth {depth_m}: {got} px against {want:.1} px (radius {radius_px:.2} px)"
+            );
+        }
     }
 }
 

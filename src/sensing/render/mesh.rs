@@ -103,6 +103,11 @@ pub(crate) enum MeshKind {
     Cylinder = 4,
 }
 
+/// Cells per side of the unit quad (floor, deck, backdrop) and of each box face (walls): fine
+/// enough that straight lines on the floor stay straight through the refracting surface.
+const QUAD_CELLS: u32 = 32;
+const BOX_CELLS: u32 = 12;
+
 /// All meshes in one vertex and one index buffer.
 pub(crate) struct MeshSet {
     pub vertices: Vec<Vertex>,
@@ -130,6 +135,27 @@ impl Builder {
             normal: [n[0] as f32, n[1] as f32, n[2] as f32],
         });
         i
+    }
+    /// A `cells` × `cells` grid of quads over (u, v) ∈ [0, 1]², placed by `at`: flat faces are
+    /// tessellated so that each vertex can be bent through the water surface on its own.
+    fn grid(&mut self, cells: u32, at: impl Fn(f64, f64) -> ([f64; 3], [f64; 3])) {
+        let first = self.vertices.len() as u32;
+        for j in 0..=cells {
+            for i in 0..=cells {
+                let (p, n) = at(
+                    f64::from(i) / f64::from(cells),
+                    f64::from(j) / f64::from(cells),
+                );
+                self.vertex(p, n);
+            }
+        }
+        let row = cells + 1;
+        for j in 0..cells {
+            for i in 0..cells {
+                let a = first + j * row + i;
+                self.quad(a, a + 1, a + row + 1, a + row);
+            }
+        }
     }
     fn quad(&mut self, a: u32, b: u32, c: u32, d: u32) {
         self.indices.extend_from_slice(&[a, b, c, a, c, d]);
@@ -166,14 +192,7 @@ impl MeshSet {
 
 fn quad() -> Builder {
     let mut b = Builder::new();
-    let up = [0.0, 0.0, 1.0];
-    let q = [
-        b.vertex([0.0, 0.0, 0.0], up),
-        b.vertex([1.0, 0.0, 0.0], up),
-        b.vertex([1.0, 1.0, 0.0], up),
-        b.vertex([0.0, 1.0, 0.0], up),
-    ];
-    b.quad(q[0], q[1], q[2], q[3]);
+    b.grid(QUAD_CELLS, |u, v| ([u, v, 0.0], [0.0, 0.0, 1.0]));
     b
 }
 
@@ -185,20 +204,13 @@ fn unit_box() -> Builder {
             let mut n = [0.0; 3];
             n[axis] = sign;
             let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-            let corner = |a: f64, c: f64| {
+            b.grid(BOX_CELLS, |a, c| {
                 let mut p = [0.0; 3];
                 p[axis] = 0.5 * sign;
-                p[u] = a;
-                p[v] = c;
-                p
-            };
-            let i = [
-                b.vertex(corner(-0.5, -0.5), n),
-                b.vertex(corner(0.5, -0.5), n),
-                b.vertex(corner(0.5, 0.5), n),
-                b.vertex(corner(-0.5, 0.5), n),
-            ];
-            b.quad(i[0], i[1], i[2], i[3]);
+                p[u] = a - 0.5;
+                p[v] = c - 0.5;
+                (p, n)
+            });
         }
     }
     b

@@ -1287,7 +1287,7 @@ impl Renderer {
             ],
             pool,
             misc: [
-                0.0,
+                camera.refractive_index as f32,
                 TILE_PERIOD_M as f32,
                 self.caustic_offset_m[0] as f32,
                 self.caustic_offset_m[1] as f32,
