@@ -474,8 +474,8 @@ impl PairAcc {
 mod tests {
     use super::*;
 
-    #[test]
-    fn pair_index_matches_the_summary_order() {
+    /// Two robots 2 m apart in open water, then the bodies in `more` (TOML), for the pair tests.
+    fn open_water_with(more: &str) -> Scenario {
         let text = r#"
             name = "t"
             duration_s = 1.0
@@ -485,6 +485,18 @@ mod tests {
             start_m = [0.0, 0.0, -0.3]
             [[robots]]
             start_m = [2.0, 0.0, -0.3]
+        "#;
+        toml::from_str(&format!("{text}{more}")).unwrap()
+    }
+
+    fn two_robots_in_open_water() -> Scenario {
+        open_water_with("")
+    }
+
+    #[test]
+    fn pair_index_matches_the_summary_order() {
+        let s = open_water_with(
+            r#"
             [[robots]]
             start_m = [4.0, 0.0, -0.3]
             [[robots]]
@@ -495,8 +507,8 @@ mod tests {
             [[obstacles]]
             radius_m = 0.1
             path = { start_m = [3.0, 5.0, -0.3], end_m = [4.0, 5.0, -0.3], speed_mps = 0.1 }
-        "#;
-        let s: Scenario = toml::from_str(text).unwrap();
+        "#,
+        );
         let m = Metrics::new(&s, vec![0.0; 4]);
         assert_eq!(m.pair_count(), 6 + 8);
         for k in 0..m.pair_count() {
@@ -509,18 +521,7 @@ mod tests {
 
     #[test]
     fn contacts_count_onsets_and_minimum_distance_keeps_its_time() {
-        let text = r#"
-            name = "t"
-            duration_s = 1.0
-            [pool]
-            kind = "open"
-            [[robots]]
-            start_m = [0.0, 0.0, -0.3]
-            [[robots]]
-            start_m = [2.0, 0.0, -0.3]
-        "#;
-        let s: Scenario = toml::from_str(text).unwrap();
-        let mut m = Metrics::new(&s, vec![0.0; 2]);
+        let mut m = Metrics::new(&two_robots_in_open_water(), vec![0.0; 2]);
         for (k, (d, touch)) in [
             (1.0, false),
             (0.3, true),
@@ -546,18 +547,7 @@ mod tests {
 
     #[test]
     fn positions_are_kept_at_the_minimum_and_the_first_contact() {
-        let text = r#"
-            name = "t"
-            duration_s = 1.0
-            [pool]
-            kind = "open"
-            [[robots]]
-            start_m = [0.0, 0.0, -0.3]
-            [[robots]]
-            start_m = [2.0, 0.0, -0.3]
-        "#;
-        let s: Scenario = toml::from_str(text).unwrap();
-        let mut m = Metrics::new(&s, vec![0.0; 2]);
+        let mut m = Metrics::new(&two_robots_in_open_water(), vec![0.0; 2]);
         let a = Vector3::new(0.0, 0.0, -0.3);
         for (k, (x, touch)) in [(1.0, false), (0.3, true), (0.25, true), (0.6, false)]
             .into_iter()

@@ -19,15 +19,11 @@ const BORDER_PX: f64 = 24.0;
 /// Margin around the bodies in open water, m.
 const OPEN_MARGIN_M: f64 = 0.5;
 
-const ROBOT_COLOURS: [RGBColor; 7] = [
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(23, 190, 207),
-];
+/// The figures' robot palette without its red, which marks the violation here.
+const ROBOT_COLOURS: [RGBColor; 7] = {
+    let c = crate::plot::ROBOT_COLORS;
+    [c[0], c[2], c[3], c[4], c[5], c[6], c[7]]
+};
 const OBSTACLE_COLOUR: RGBColor = RGBColor(90, 90, 90);
 const VIOLATION_COLOUR: RGBColor = RGBColor(214, 39, 40);
 const WATER_COLOUR: RGBColor = RGBColor(225, 240, 250);

@@ -271,6 +271,17 @@ impl<'a> CscBuilder<'a> {
     fn end_column(&mut self) {
         self.m.colptr.push(self.m.rowval.len());
     }
+    /// The slack column ε: −1 in each of the `n_vo × np` VO rows from `vo_row0` and in its own
+    /// bound row `eps_row` (the same in both assemblies).
+    fn slack_column(&mut self, vo_row0: usize, n_vo: usize, np: usize, eps_row: usize) {
+        for h in 0..n_vo {
+            for j in 0..np {
+                self.push(vo_row0 + h * np + j, -1.0);
+            }
+        }
+        self.push(eps_row, -1.0);
+        self.end_column();
+    }
 }
 
 impl QpProblem {
@@ -406,13 +417,7 @@ impl QpProblem {
                     ab.end_column();
                 }
             }
-            for h in 0..n_vo {
-                for j in 0..np {
-                    ab.push(r4 + h * np + j, -1.0);
-                }
-            }
-            ab.push(r5, -1.0);
-            ab.end_column();
+            ab.slack_column(r4, n_vo, np, r5);
         }
 
         // b.
@@ -542,13 +547,7 @@ impl QpProblem {
                     ab.end_column();
                 }
             }
-            for h in 0..n_vo {
-                for j in 0..np {
-                    ab.push(v0 + h * np + j, -1.0);
-                }
-            }
-            ab.push(r_eps, -1.0);
-            ab.end_column();
+            ab.slack_column(v0, n_vo, np, r_eps);
         }
 
         // b.

@@ -7,7 +7,9 @@ use image::{Delay, Frame, RgbaImage};
 use plotters::prelude::*;
 
 use super::data::RunData;
-use super::figures::{equal_aspect, plan_extent, robot_color, OBSTACLE_COLOR};
+use super::figures::{
+    draw_pool_wall, draw_shape, equal_aspect, plan_extent, plan_points, track_color, Ink,
+};
 use super::{io_err, DrawCtx, PlotError, FONT};
 
 /// Width of the animation, px.
@@ -52,47 +54,27 @@ fn draw_frame(data: &RunData, k: usize, buf: &mut [u8]) -> Result<(), String> {
         .disable_mesh()
         .draw()
         .d()?;
-    if let Some(b) = data.scenario.pool.bounds() {
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![
-                    (0.0, 0.0),
-                    (b.length_m, 0.0),
-                    (b.length_m, b.width_m),
-                    (0.0, b.width_m),
-                    (0.0, 0.0),
-                ],
-                RGBColor(0, 80, 160).stroke_width(2),
-            )))
-            .d()?;
-    }
+    draw_pool_wall(&mut chart, data, 2)?;
     for t in &data.tracks {
-        let c = if t.robot {
-            robot_color(t.index)
-        } else {
-            OBSTACLE_COLOR
-        };
-        let trail: Vec<(f64, f64)> = t.samples[..=k.min(t.samples.len().saturating_sub(1))]
-            .iter()
-            .map(|s| (s.position_m.x, s.position_m.y))
-            .collect();
+        let c = track_color(t);
+        let trail = plan_points(&t.samples[..=k.min(t.samples.len().saturating_sub(1))]);
         chart
             .draw_series(LineSeries::new(trail, c.mix(0.6).stroke_width(1)))
             .d()?;
         if let Some(s) = t.samples.get(k) {
             let p = (s.position_m.x, s.position_m.y);
-            chart
-                .draw_series(std::iter::once(Polygon::new(
-                    circle(p, t.radius_m),
-                    c.mix(0.6).filled(),
-                )))
-                .d()?;
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    circle(p, t.avoidance_radius_m),
-                    c.mix(0.6).stroke_width(1),
-                )))
-                .d()?;
+            draw_shape(
+                Ink::Fill,
+                &mut chart,
+                circle(p, t.radius_m),
+                c.mix(0.6).filled(),
+            )?;
+            draw_shape(
+                Ink::Stroke,
+                &mut chart,
+                circle(p, t.avoidance_radius_m),
+                c.mix(0.6).stroke_width(1),
+            )?;
         }
     }
     root.present().d()?;

@@ -27,7 +27,8 @@ pub(crate) fn robot_color(i: usize) -> RGBColor {
     ROBOT_COLORS[i % ROBOT_COLORS.len()]
 }
 
-fn track_color(t: &Track) -> RGBColor {
+/// A track's colour: its robot's, or the obstacle colour.
+pub(crate) fn track_color(t: &Track) -> RGBColor {
     if t.robot {
         robot_color(t.index)
     } else {
@@ -140,13 +141,104 @@ pub(crate) fn formation_links(data: &RunData) -> Vec<(usize, usize)> {
     }
 }
 
+/// A chart with metres (or seconds) on both axes: the plan views and the time-series panels.
+pub(crate) type PlanChart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The plan positions (x, y) of `samples`.
+pub(crate) fn plan_points(samples: &[super::data::Sample]) -> Vec<(f64, f64)> {
+    samples
+        .iter()
+        .map(|s| (s.position_m.x, s.position_m.y))
+        .collect()
+}
+
+/// How [`draw_shape`] draws its points.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Ink {
+    /// A filled polygon.
+    Fill,
+    /// An open path.
+    Stroke,
+}
+
+/// Draw the points `pts` on `chart` as a filled polygon or an open path.
+pub(crate) fn draw_shape<DB: DrawingBackend>(
+    ink: Ink,
+    chart: &mut PlanChart<'_, DB>,
+    pts: Vec<(f64, f64)>,
+    style: ShapeStyle,
+) -> Result<(), String> {
+    match ink {
+        Ink::Fill => chart.draw_series(std::iter::once(Polygon::new(pts, style))),
+        Ink::Stroke => chart.draw_series(std::iter::once(PathElement::new(pts, style))),
+    }
+    .d()?;
+    Ok(())
+}
+
+/// The pool wall (if the scenario has a pool), `width_px` wide.
+pub(crate) fn draw_pool_wall<DB: DrawingBackend>(
+    chart: &mut PlanChart<'_, DB>,
+    data: &RunData,
+    width_px: u32,
+) -> Result<(), String> {
+    match pool_outline(data) {
+        Some(outline) => draw_shape(
+            Ink::Stroke,
+            chart,
+            outline,
+            RGBColor(0, 80, 160).stroke_width(width_px),
+        ),
+        None => Ok(()),
+    }
+}
+
+/// The boxed series legend in the upper right corner, in a `font_px` font.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut PlanChart<'a, DB>,
+    font_px: u32,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font((FONT, font_px))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .d()
+}
+
+/// The full-size plan chart on `root` over `extent` (x0, x1, y0, y1), with its mesh drawn.
+fn plan_chart<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: String,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+) -> Result<PlanChart<'a, DB>, String> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FONT, 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .d()?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .label_style((FONT, 14))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .d()?;
+    Ok(chart)
+}
+
 /// Draw body `t` at sample `k` onto a plan chart: collider disc, avoidance circle, velocity arrow.
 fn draw_body<DB: DrawingBackend>(
-    chart: &mut ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
+    chart: &mut PlanChart<'_, DB>,
     t: &Track,
     k: usize,
     color: RGBColor,
@@ -156,18 +248,18 @@ fn draw_body<DB: DrawingBackend>(
         return Ok(());
     };
     let c = (s.position_m.x, s.position_m.y);
-    chart
-        .draw_series(std::iter::once(Polygon::new(
-            circle_pts(c, t.radius_m),
-            color.mix(0.35).filled(),
-        )))
-        .d()?;
-    chart
-        .draw_series(std::iter::once(PathElement::new(
-            circle_pts(c, t.radius_m),
-            color.stroke_width(1),
-        )))
-        .d()?;
+    draw_shape(
+        Ink::Fill,
+        chart,
+        circle_pts(c, t.radius_m),
+        color.mix(0.35).filled(),
+    )?;
+    draw_shape(
+        Ink::Stroke,
+        chart,
+        circle_pts(c, t.radius_m),
+        color.stroke_width(1),
+    )?;
     chart
         .draw_series(DashedLineSeries::new(
             circle_pts(c, t.avoidance_radius_m),
@@ -182,11 +274,7 @@ fn draw_body<DB: DrawingBackend>(
 }
 
 fn arrow<DB: DrawingBackend>(
-    chart: &mut ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
+    chart: &mut PlanChart<'_, DB>,
     from: (f64, f64),
     to: (f64, f64),
     style: ShapeStyle,
@@ -200,20 +288,17 @@ fn arrow<DB: DrawingBackend>(
     let (ux, uy) = (dx / len, dy / len);
     let back = (to.0 - head * ux, to.1 - head * uy);
     let side = (-uy * 0.5 * head, ux * 0.5 * head);
-    chart
-        .draw_series(std::iter::once(PathElement::new(vec![from, to], style)))
-        .d()?;
-    chart
-        .draw_series(std::iter::once(Polygon::new(
-            vec![
-                to,
-                (back.0 + side.0, back.1 + side.1),
-                (back.0 - side.0, back.1 - side.1),
-            ],
-            style.color.filled(),
-        )))
-        .d()?;
-    Ok(())
+    draw_shape(Ink::Stroke, chart, vec![from, to], style)?;
+    draw_shape(
+        Ink::Fill,
+        chart,
+        vec![
+            to,
+            (back.0 + side.0, back.1 + side.1),
+            (back.0 - side.0, back.1 - side.1),
+        ],
+        style.color.filled(),
+    )
 }
 
 /// Seconds of velocity an arrow shows so that the fastest body's arrow is `len_m` long.
@@ -271,24 +356,11 @@ impl Figure for TopDown<'_> {
             f64::from(PLAN_W - 100),
             f64::from(PLAN_H - 120),
         );
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!("{}: trajectories (top view)", data.scenario.name),
-                (FONT, 22),
-            )
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .d()?;
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .label_style((FONT, 14))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .d()?;
+        let mut chart = plan_chart(
+            root,
+            format!("{}: trajectories (top view)", data.scenario.name),
+            (x0, x1, y0, y1),
+        )?;
         if let Some(outline) = pool_outline(data) {
             chart
                 .draw_series(std::iter::once(PathElement::new(
@@ -318,11 +390,7 @@ impl Figure for TopDown<'_> {
         let n = data.steps();
         for t in &data.tracks {
             let c = track_color(t);
-            let pts: Vec<(f64, f64)> = t
-                .samples
-                .iter()
-                .map(|s| (s.position_m.x, s.position_m.y))
-                .collect();
+            let pts = plan_points(&t.samples);
             let width = if t.robot { 2 } else { 1 };
             chart
                 .draw_series(LineSeries::new(pts, c.stroke_width(width)))
@@ -346,15 +414,15 @@ impl Figure for TopDown<'_> {
                 ) else {
                     continue;
                 };
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        vec![
-                            (sa.position_m.x, sa.position_m.y),
-                            (sb.position_m.x, sb.position_m.y),
-                        ],
-                        RGBColor(120, 120, 120).stroke_width(1),
-                    )))
-                    .d()?;
+                draw_shape(
+                    Ink::Stroke,
+                    &mut chart,
+                    vec![
+                        (sa.position_m.x, sa.position_m.y),
+                        (sb.position_m.x, sb.position_m.y),
+                    ],
+                    RGBColor(120, 120, 120).stroke_width(1),
+                )?;
             }
             for t in &data.tracks {
                 draw_body(&mut chart, t, k, track_color(t), arrow_s)?;
@@ -370,15 +438,7 @@ impl Figure for TopDown<'_> {
                     .d()?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .d()?;
-        Ok(())
+        draw_legend(&mut chart, 13)
     }
 }
 
@@ -523,14 +583,7 @@ pub(crate) fn panels<DB: DrawingBackend>(
         }
         // One legend, on the top panel: the lines are the same in every panel.
         if any_label && k == 0 {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .label_font((FONT, 12))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .d()?;
+            draw_legend(&mut chart, 12)?;
         }
     }
     Ok(())
@@ -668,6 +721,28 @@ fn per_axis_robot_lines(
         .collect()
 }
 
+/// One panel per axis of a force-like signal (N) with the robots' lines and the dashed bounds
+/// `(min, max)`; `value(samples, i, axis)` is the signal of sample `i` on that axis.
+fn bounded_axis_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    data: &RunData,
+    what: &str,
+    symbol: &str,
+    (min, max): (&[f64; 3], &[f64; 3]),
+    value: impl Fn(&[super::data::Sample], usize, usize) -> Option<f64>,
+) -> Result<(), String> {
+    let tr = data.time_range_s();
+    let p = (0..3)
+        .map(|a| {
+            let mut lines = per_axis_robot_lines(data, |s, i| value(s, i, a));
+            lines.push(hline(tr, max[a], Some("bounds".into()), BLACK));
+            lines.push(hline(tr, min[a], None, BLACK));
+            (format!("{symbol}_{} (N)", AXES[a]), lines)
+        })
+        .collect();
+    panels(root, &format!("{}: {what}", data.scenario.name), tr, p)
+}
+
 /// Fig 16, 19: control inputs τ per axis with their bounds.
 pub(crate) struct Inputs<'a> {
     pub data: &'a RunData,
@@ -685,22 +760,14 @@ impl Figure for Inputs<'_> {
         (SERIES_W, SERIES_H)
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let data = self.data;
-        let tr = data.time_range_s();
-        let c = &data.scenario.controller;
-        let p = (0..3)
-            .map(|a| {
-                let mut lines = per_axis_robot_lines(data, |s, i| s[i].force_n.map(|f| f[a]));
-                lines.push(hline(tr, c.tau_max_n[a], Some("bounds".into()), BLACK));
-                lines.push(hline(tr, c.tau_min_n[a], None, BLACK));
-                (format!("τ_{} (N)", AXES[a]), lines)
-            })
-            .collect();
-        panels(
+        let c = &self.data.scenario.controller;
+        bounded_axis_panels(
             root,
-            &format!("{}: control inputs", data.scenario.name),
-            tr,
-            p,
+            self.data,
+            "control inputs",
+            "τ",
+            (&c.tau_min_n, &c.tau_max_n),
+            |s, i, a| s[i].force_n.map(|f| f[a]),
         )
     }
 }
@@ -730,30 +797,22 @@ impl Figure for Increments<'_> {
         (SERIES_W, SERIES_H)
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let data = self.data;
-        let tr = data.time_range_s();
-        let c = &data.scenario.controller;
-        let p = (0..3)
-            .map(|a| {
-                let mut lines = per_axis_robot_lines(data, |s, i| {
-                    if i == 0 {
-                        return None;
-                    }
-                    match (s[i].force_n, s[i - 1].force_n) {
-                        (Some(f), Some(g)) => Some(f[a] - g[a]),
-                        _ => None,
-                    }
-                });
-                lines.push(hline(tr, c.dtau_max_n[a], Some("bounds".into()), BLACK));
-                lines.push(hline(tr, c.dtau_min_n[a], None, BLACK));
-                (format!("Δτ_{} (N)", AXES[a]), lines)
-            })
-            .collect();
-        panels(
+        let c = &self.data.scenario.controller;
+        bounded_axis_panels(
             root,
-            &format!("{}: control increments", data.scenario.name),
-            tr,
-            p,
+            self.data,
+            "control increments",
+            "Δτ",
+            (&c.dtau_min_n, &c.dtau_max_n),
+            |s, i, a| {
+                if i == 0 {
+                    return None;
+                }
+                match (s[i].force_n, s[i - 1].force_n) {
+                    (Some(f), Some(g)) => Some(f[a] - g[a]),
+                    _ => None,
+                }
+            },
         )
     }
 }
@@ -930,14 +989,7 @@ impl Figure for CurrentArrows<'_> {
                 .light_line_style(RGBColor(240, 240, 240))
                 .draw()
                 .d()?;
-            if let Some(outline) = pool_outline(data) {
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        outline,
-                        RGBColor(0, 80, 160).stroke_width(2),
-                    )))
-                    .d()?;
-            }
+            draw_pool_wall(&mut chart, data, 2)?;
             for &(p, u) in pts {
                 let speed = (u.0 * u.0 + u.1 * u.1).sqrt();
                 if speed * scale < 1e-4 {
@@ -962,24 +1014,19 @@ impl Figure for CurrentArrows<'_> {
                 .first()
                 .and_then(|t| t.samples.iter().position(|s| s.t_s >= *t_s - 1e-9))
                 .unwrap_or(0);
-            for t in &robots {
+            let discs = robots
+                .iter()
+                .map(|t| (*t, robot_color(t.index).mix(0.5)))
+                .chain(data.obstacles().map(|t| (t, OBSTACLE_COLOR.mix(0.4))));
+            for (t, fill) in discs {
                 if let Some(s) = t.samples.get(k) {
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(
-                            circle_pts((s.position_m.x, s.position_m.y), t.radius_m),
-                            robot_color(t.index).mix(0.5).filled(),
-                        )))
-                        .d()?;
-                }
-            }
-            for t in data.obstacles() {
-                if let Some(s) = t.samples.get(k) {
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(
-                            circle_pts((s.position_m.x, s.position_m.y), t.radius_m),
-                            OBSTACLE_COLOR.mix(0.4).filled(),
-                        )))
-                        .d()?;
+                    let c = (s.position_m.x, s.position_m.y);
+                    draw_shape(
+                        Ink::Fill,
+                        &mut chart,
+                        circle_pts(c, t.radius_m),
+                        fill.filled(),
+                    )?;
                 }
             }
         }
@@ -1038,32 +1085,12 @@ impl Figure for VariantsTopDown<'_> {
             e = (e.0.min(f.0), e.1.max(f.1), e.2.min(f.2), e.3.max(f.3));
         }
         let (x0, x1, y0, y1) = equal_aspect(e, f64::from(PLAN_W - 100), f64::from(PLAN_H - 120));
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!("{}: variants (top view)", base_name(self.runs)),
-                (FONT, 22),
-            )
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .d()?;
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .label_style((FONT, 14))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .d()?;
-        if let Some(outline) = pool_outline(first) {
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    outline,
-                    RGBColor(0, 80, 160).stroke_width(3),
-                )))
-                .d()?;
-        }
+        let mut chart = plan_chart(
+            root,
+            format!("{}: variants (top view)", base_name(self.runs)),
+            (x0, x1, y0, y1),
+        )?;
+        draw_pool_wall(&mut chart, first, 3)?;
         for path in desired_paths(first) {
             chart
                 .draw_series(DashedLineSeries::new(path, 8, 5, BLACK.stroke_width(1)))
@@ -1072,11 +1099,7 @@ impl Figure for VariantsTopDown<'_> {
         for (k, (name, d)) in self.runs.iter().enumerate() {
             let c = variant_color(k);
             for (j, t) in d.tracks.iter().enumerate() {
-                let pts: Vec<(f64, f64)> = t
-                    .samples
-                    .iter()
-                    .map(|s| (s.position_m.x, s.position_m.y))
-                    .collect();
+                let pts = plan_points(&t.samples);
                 let style = if t.robot {
                     c.stroke_width(2)
                 } else {
@@ -1089,24 +1112,17 @@ impl Figure for VariantsTopDown<'_> {
                     });
                 }
                 if let Some(last) = t.samples.last() {
-                    chart
-                        .draw_series(std::iter::once(PathElement::new(
-                            circle_pts((last.position_m.x, last.position_m.y), t.radius_m),
-                            c.stroke_width(1),
-                        )))
-                        .d()?;
+                    let p = (last.position_m.x, last.position_m.y);
+                    draw_shape(
+                        Ink::Stroke,
+                        &mut chart,
+                        circle_pts(p, t.radius_m),
+                        c.stroke_width(1),
+                    )?;
                 }
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .d()?;
-        Ok(())
+        draw_legend(&mut chart, 14)
     }
 }
 

@@ -17,6 +17,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 pub use data::{RunData, Sample, Track};
+pub(crate) use figures::ROBOT_COLORS;
 
 /// The font every figure uses (DejaVu Sans, Bitstream Vera licence: assets/fonts/LICENSE-DejaVu.txt).
 static FONT_TTF: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
