@@ -721,23 +721,25 @@ fn per_axis_robot_lines(
         .collect()
 }
 
-/// One panel per axis of a force-like signal (N) with the robots' lines and the dashed bounds
-/// `(min, max)`; `value(samples, i, axis)` is the signal of sample `i` on that axis.
-fn bounded_axis_panels<DB: DrawingBackend>(
+/// One panel per axis (y label `<symbol>_<axis> (<unit>)`) with the robots' lines and, if given,
+/// the dashed bounds `(min, max)`; `value(samples, i, axis)` is the signal of sample `i`.
+fn axis_panels<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     data: &RunData,
     what: &str,
-    symbol: &str,
-    (min, max): (&[f64; 3], &[f64; 3]),
+    (symbol, unit): (&str, &str),
+    bounds: Option<(&[f64; 3], &[f64; 3])>,
     value: impl Fn(&[super::data::Sample], usize, usize) -> Option<f64>,
 ) -> Result<(), String> {
     let tr = data.time_range_s();
     let p = (0..3)
         .map(|a| {
             let mut lines = per_axis_robot_lines(data, |s, i| value(s, i, a));
-            lines.push(hline(tr, max[a], Some("bounds".into()), BLACK));
-            lines.push(hline(tr, min[a], None, BLACK));
-            (format!("{symbol}_{} (N)", AXES[a]), lines)
+            if let Some((min, max)) = bounds {
+                lines.push(hline(tr, max[a], Some("bounds".into()), BLACK));
+                lines.push(hline(tr, min[a], None, BLACK));
+            }
+            (format!("{symbol}_{} ({unit})", AXES[a]), lines)
         })
         .collect();
     panels(root, &format!("{}: {what}", data.scenario.name), tr, p)
@@ -761,12 +763,12 @@ impl Figure for Inputs<'_> {
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let c = &self.data.scenario.controller;
-        bounded_axis_panels(
+        axis_panels(
             root,
             self.data,
             "control inputs",
-            "τ",
-            (&c.tau_min_n, &c.tau_max_n),
+            ("τ", "N"),
+            Some((&c.tau_min_n, &c.tau_max_n)),
             |s, i, a| s[i].force_n.map(|f| f[a]),
         )
     }
@@ -798,12 +800,12 @@ impl Figure for Increments<'_> {
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let c = &self.data.scenario.controller;
-        bounded_axis_panels(
+        axis_panels(
             root,
             self.data,
             "control increments",
-            "Δτ",
-            (&c.dtau_min_n, &c.dtau_max_n),
+            ("Δτ", "N"),
+            Some((&c.dtau_min_n, &c.dtau_max_n)),
             |s, i, a| {
                 if i == 0 {
                     return None;
@@ -833,21 +835,13 @@ impl Figure for Tracking<'_> {
         (SERIES_W, SERIES_H)
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let data = self.data;
-        let tr = data.time_range_s();
-        let p = (0..3)
-            .map(|a| {
-                let lines = per_axis_robot_lines(data, |s, i| {
-                    s[i].reference_m.map(|r| s[i].position_m[a] - r[a])
-                });
-                (format!("e_{} (m)", AXES[a]), lines)
-            })
-            .collect();
-        panels(
+        axis_panels(
             root,
-            &format!("{}: tracking errors", data.scenario.name),
-            tr,
-            p,
+            self.data,
+            "tracking errors",
+            ("e", "m"),
+            None,
+            |s, i, a| s[i].reference_m.map(|r| s[i].position_m[a] - r[a]),
         )
     }
 }
