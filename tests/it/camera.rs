@@ -312,7 +312,7 @@ fn the_same_seed_gives_byte_identical_frame_datasets() {
 fn run_frames_every_saves_frames_beside_the_run() {
     let dir = tempfile::tempdir().unwrap();
     crate::run_ok(
-        &mut shoal()
+        shoal()
             .arg("run")
             .arg(root().join("scenarios/paper/fig17_pool_formation.toml"))
             .arg("--out")

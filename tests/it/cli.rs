@@ -24,7 +24,7 @@ fn scenario_files(dir: &str) -> Vec<PathBuf> {
 fn validate_accepts_every_shipped_scenario() {
     let files = scenario_files("scenarios");
     assert!(files.len() >= 3, "expected the shipped scenarios");
-    crate::run_ok(&mut shoal().arg("validate").args(&files));
+    crate::run_ok(shoal().arg("validate").args(&files));
 }
 
 #[test]
@@ -65,7 +65,7 @@ fn every_bad_scenario_exits_2_with_a_located_message_and_no_panic() {
 
 fn run_to(dir: &Path, file: &str, extra: &[&str]) -> std::process::Output {
     let out = crate::run_ok(
-        &mut shoal()
+        shoal()
             .args(["run", "--quiet", "--out"])
             .arg(dir)
             .arg(repo(file))

@@ -237,7 +237,7 @@ fn cli_no_plots_then_plot_subcommand() {
     let dir = tmp.path().join("run");
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper/fig14_pool_single.toml");
     crate::run_ok(
-        &mut crate::shoal()
+        crate::shoal()
             .args([
                 "run",
                 "--quiet",
@@ -255,7 +255,7 @@ fn cli_no_plots_then_plot_subcommand() {
         "--no-plots still plotted"
     );
     assert!(!dir.join("plots").exists());
-    crate::run_ok(&mut crate::shoal().args(["plot"]).arg(&dir));
+    crate::run_ok(crate::shoal().args(["plot"]).arg(&dir));
     check_dir(&dir, &[], &[]);
     // A folder that is not a run is an error, not a panic.
     let out = crate::shoal()

@@ -205,7 +205,7 @@ fn shoal_run(file: &str, seconds: &str) -> (tempfile::TempDir, PathBuf) {
     let dir = tmp.path().join("run");
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
     crate::run_ok(
-        &mut crate::shoal()
+        crate::shoal()
             .args(["run", "--quiet", "--set"])
             .arg(format!("duration_s={seconds}"))
             .arg("--out")
@@ -294,7 +294,7 @@ fn report_of_a_camera_run_shows_its_frames_in_chromium() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
     crate::run_ok(
-        &mut crate::shoal()
+        crate::shoal()
             .args(["run", "--quiet", "--frames-every", "5"])
             .args([
                 "--set",
