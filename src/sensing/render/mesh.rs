@@ -101,19 +101,28 @@ pub(crate) enum MeshKind {
     Sphere = 3,
     /// Unit radius, z in [0, 1], with caps.
     Cylinder = 4,
+    /// [0, 1]² at z = 0 as a fine grid (the pool floor: each vertex is bent through the water
+    /// surface on its own, so straight lines stay straight).
+    Panel = 5,
+    /// [−½, ½]³ with finely gridded faces (the pool walls, across the surface).
+    Slab = 6,
 }
 
-/// Cells per side of the unit quad (floor, deck, backdrop) and of each box face (walls): fine
-/// enough that straight lines on the floor stay straight through the refracting surface.
-const QUAD_CELLS: u32 = 32;
-const BOX_CELLS: u32 = 12;
+/// The number of unit meshes.
+pub(crate) const MESH_KINDS: usize = 7;
+
+/// Cells per side of the panel (the floor) and of each slab face (the walls): fine enough that
+/// straight lines on them stay straight through the refracting surface. Small or dry things
+/// (legs, the deck) use the plain quad and box: llvmpipe pays for every triangle.
+const PANEL_CELLS: u32 = 16;
+const SLAB_CELLS: u32 = 6;
 
 /// All meshes in one vertex and one index buffer.
 pub(crate) struct MeshSet {
     pub vertices: Vec<Vertex>,
     pub indices: Vec<u32>,
     /// Per `MeshKind`: (first index, index count, base vertex).
-    pub ranges: [(u32, u32, i32); 5],
+    pub ranges: [(u32, u32, i32); MESH_KINDS],
 }
 
 struct Builder {
@@ -168,14 +177,16 @@ impl MeshSet {
         let mut set = Self {
             vertices: Vec::new(),
             indices: Vec::new(),
-            ranges: [(0, 0, 0); 5],
+            ranges: [(0, 0, 0); MESH_KINDS],
         };
-        set.push(MeshKind::Quad, quad());
-        set.push(MeshKind::Box, unit_box());
+        set.push(MeshKind::Quad, quad(1));
+        set.push(MeshKind::Box, unit_box(1));
         // Fine enough that the painted marker's edge is within 0.1 % of a circle.
         set.push(MeshKind::Dome, sphere_grid(32, 96, FRAC_PI_2));
         set.push(MeshKind::Sphere, sphere_grid(48, 64, PI));
         set.push(MeshKind::Cylinder, cylinder(64));
+        set.push(MeshKind::Panel, quad(PANEL_CELLS));
+        set.push(MeshKind::Slab, unit_box(SLAB_CELLS));
         set
     }
 
@@ -190,21 +201,21 @@ impl MeshSet {
     }
 }
 
-fn quad() -> Builder {
+fn quad(cells: u32) -> Builder {
     let mut b = Builder::new();
-    b.grid(QUAD_CELLS, |u, v| ([u, v, 0.0], [0.0, 0.0, 1.0]));
+    b.grid(cells, |u, v| ([u, v, 0.0], [0.0, 0.0, 1.0]));
     b
 }
 
 /// Six faces, each with its own normal.
-fn unit_box() -> Builder {
+fn unit_box(cells: u32) -> Builder {
     let mut b = Builder::new();
     for axis in 0..3 {
         for sign in [-1.0f64, 1.0] {
             let mut n = [0.0; 3];
             n[axis] = sign;
             let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-            b.grid(BOX_CELLS, |a, c| {
+            b.grid(cells, |a, c| {
                 let mut p = [0.0; 3];
                 p[axis] = 0.5 * sign;
                 p[u] = a - 0.5;

@@ -302,7 +302,7 @@ pub struct Renderer {
     frame_uniform: wgpu::Buffer,
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
-    ranges: [(u32, u32, i32); 5],
+    ranges: [(u32, u32, i32); mesh::MESH_KINDS],
     instance_buffer: wgpu::Buffer,
     instance_capacity: usize,
     linear_format: wgpu::TextureFormat,

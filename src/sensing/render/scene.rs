@@ -23,7 +23,7 @@ const ABYSS_HALF_SIZE_M: f64 = 1000.0;
 
 /// Instances grouped by scene pipeline (`Material::part`), then by mesh in `MeshKind` order.
 #[derive(Debug, Default)]
-pub(crate) struct Batches(pub [[Vec<Instance>; 5]; 3]);
+pub(crate) struct Batches(pub [[Vec<Instance>; super::mesh::MESH_KINDS]; 3]);
 
 impl Batches {
     /// Empties every batch, keeping the allocations.
@@ -67,7 +67,7 @@ pub(crate) fn push_pool(batches: &mut Batches, pool: &PoolBounds) {
     let (l, w, d) = (pool.length_m, pool.width_m, pool.depth_m);
     let white = [1.0; 3];
     batches.push(
-        MeshKind::Quad,
+        MeshKind::Panel,
         &(translation(0.0, 0.0, -d) * scaling(l, w, 1.0)),
         white,
         Material::Tiles,
@@ -84,7 +84,7 @@ pub(crate) fn push_pool(batches: &mut Batches, pool: &PoolBounds) {
         ([l / 2.0, w + th / 2.0], [l + 2.0 * th, th]),
     ] {
         batches.push(
-            MeshKind::Box,
+            MeshKind::Slab,
             &(translation(centre[0], centre[1], zc) * scaling(size[0], size[1], zh)),
             white,
             Material::Tiles,
