@@ -148,6 +148,15 @@ fn scenario_block(out: &mut String, data: &RunData) {
         ),
         ("controller", esc(&format!("{:?}", s.controller.kind))),
         (
+            "sensing",
+            esc(
+                &match (&s.sensing.mode, get(&data.summary, "camera_renderer")) {
+                    (mode, Some(Value::String(r))) => format!("{mode:?}, frames by {r}"),
+                    (mode, _) => format!("{mode:?}"),
+                },
+            ),
+        ),
+        (
             "formation",
             if s.formation.is_some() {
                 "yes".to_string()
