@@ -214,16 +214,8 @@ fn camera_frames(out: &mut String, run_dir: &Path) -> Result<(), PlotError> {
     }
     let n = files.len();
     let shown = n.min(MAX_REPORT_FRAMES);
-    let mut picks: Vec<usize> = (0..shown)
-        .map(|k| {
-            if shown > 1 {
-                k * (n - 1) / (shown - 1)
-            } else {
-                0
-            }
-        })
-        .collect();
-    picks.dedup();
+    // Evenly from the first to the last; distinct, as shown ≤ n.
+    let picks = (0..shown).map(|k| k * (n - 1) / (shown - 1).max(1));
     out.push_str("<h2>Camera frames</h2>");
     for i in picks {
         let name = files[i]

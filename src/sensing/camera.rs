@@ -189,9 +189,9 @@ impl CameraModel {
 
     /// The pixel (u, v) where world point `p_world_m` projects, or `None` behind the camera.
     pub fn pixel_from_world(&self, p_world_m: &Vector3<f64>) -> Option<Vector2<f64>> {
-        let seen = self.surface_point(p_world_m);
+        // A submerged point is seen where its bent ray leaves the surface.
         let seen = if p_world_m.z < 0.0 && self.refractive_index != 1.0 {
-            seen
+            self.surface_point(p_world_m)
         } else {
             *p_world_m
         };

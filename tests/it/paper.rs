@@ -21,6 +21,19 @@ fn variant(s: &Scenario, name: &str) -> Scenario {
     s.variant(v).unwrap()
 }
 
+/// Every robot–obstacle pair of `s` stayed more than `min_m` apart (centres).
+fn assert_obstacles_kept_beyond(s: &RunSummary, min_m: f64, what: &str) {
+    for p in s.pairs.iter().filter(|p| p.b.starts_with("obstacle")) {
+        assert!(
+            p.min_distance_m > min_m,
+            "{what}: {} ~ {}: {}",
+            p.a,
+            p.b,
+            p.min_distance_m
+        );
+    }
+}
+
 fn assert_no_qp_trouble(s: &RunSummary) {
     for r in &s.robots {
         assert!(r.qp.solves > 0, "{}: {} solved no QP", s.scenario, r.id);
@@ -83,15 +96,7 @@ fn pool_runs_keep_every_robot_obstacle_distance_above_045() {
     ] {
         let s = run(&load(file));
         assert_eq!(s.contacts, 0, "{file}");
-        for p in s.pairs.iter().filter(|p| p.b.starts_with("obstacle")) {
-            assert!(
-                p.min_distance_m > 0.45,
-                "{file}: {} ~ {}: {}",
-                p.a,
-                p.b,
-                p.min_distance_m
-            );
-        }
+        assert_obstacles_kept_beyond(&s, 0.45, file);
         assert_no_qp_trouble(&s);
     }
 }
@@ -116,15 +121,7 @@ fn fig17_closes_the_loop_through_the_camera_tracker_and_filter() {
     let summary = run_scenario(&s, tmp.path(), RunOptions::default()).unwrap();
     assert!(summary.complete);
     assert_eq!(summary.contacts, 0);
-    for p in summary.pairs.iter().filter(|p| p.b.starts_with("obstacle")) {
-        assert!(
-            p.min_distance_m > 0.45,
-            "{} ~ {}: {}",
-            p.a,
-            p.b,
-            p.min_distance_m
-        );
-    }
+    assert_obstacles_kept_beyond(&summary, 0.45, "fig17 with the camera");
     let t = summary.tracker.expect("a camera run reports its tracker");
     assert_eq!(t.frames, 401);
     assert!(summary

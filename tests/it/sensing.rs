@@ -304,29 +304,20 @@ fn run_loop(
                 st.obstacle_velocity_error_mps = st.obstacle_velocity_error_mps.max(e);
             }
         }
+        // Largest plan-position error of any estimate now.
+        let worst_m = est
+            .robots
+            .iter()
+            .map(|r| r.position_m)
+            .chain(est.obstacles.iter().map(|o| o.position_m))
+            .zip(&truth)
+            .map(|(p, s)| (p.xy() - s.position_m.xy()).norm())
+            .fold(0.0, f64::max);
         if t >= 1.0 {
-            let pos = est
-                .robots
-                .iter()
-                .map(|r| r.position_m)
-                .chain(est.obstacles.iter().map(|o| o.position_m));
-            for (p, s) in pos.zip(&truth) {
-                st.max_position_error_m = st
-                    .max_position_error_m
-                    .max((p.xy() - s.position_m.xy()).norm());
-            }
+            st.max_position_error_m = st.max_position_error_m.max(worst_m);
         }
         if k == steps {
-            let pos = est
-                .robots
-                .iter()
-                .map(|r| r.position_m)
-                .chain(est.obstacles.iter().map(|o| o.position_m));
-            for (p, s) in pos.zip(&truth) {
-                st.final_position_error_m = st
-                    .final_position_error_m
-                    .max((p.xy() - s.position_m.xy()).norm());
-            }
+            st.final_position_error_m = st.final_position_error_m.max(worst_m);
         }
         st.estimates.push(est);
     }
