@@ -10,8 +10,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use shoal::plot::plot_run;
-use shoal::run::{run_scenario, run_variants, RunOptions, RunSummary};
-use shoal::scenario::load_scenario;
+use shoal::{run_model, run_variants, Model, RunOptions, Summary as RunSummary};
 
 const OUT: &str = "runs/reproduce";
 
@@ -27,18 +26,18 @@ struct Runs {
 }
 
 fn run_file(file: &str) -> Result<Runs> {
-    let scenario = load_scenario(Path::new(file), &[]).with_context(|| file.to_string())?;
-    let dir = Path::new(OUT).join(&scenario.name);
+    let scenario = Model::load(file, &[]).with_context(|| file.to_string())?;
+    let dir = Path::new(OUT).join(scenario.name());
     let mut by_variant = BTreeMap::new();
     // As `shoal run` does: a scenario with variants runs each into its subfolder.
-    let runs: Vec<(String, RunSummary)> = if scenario.variants.is_empty() {
+    let runs: Vec<(String, RunSummary)> = if scenario.variants().is_empty() {
         eprintln!("running {file}");
         vec![(
             String::new(),
-            run_scenario(&scenario, &dir, RunOptions::default())?,
+            run_model(&scenario, &dir, RunOptions::default())?,
         )]
     } else {
-        eprintln!("running {file} ({} variants)", scenario.variants.len());
+        eprintln!("running {file} ({} variants)", scenario.variants().len());
         run_variants(&scenario, &dir, |_| RunOptions::default())?
             .variants
             .into_iter()

@@ -67,9 +67,6 @@ const STREAM_CIRCULATION: u64 = 0x6375_7272_0000_0003;
 /// ChaCha stream of the gusts.
 const STREAM_GUSTS: u64 = 0x6375_7272_0000_0005;
 
-/// Largest accepted `circulation.max_mode` (the cost of a sample grows as its square).
-pub const MAX_CIRCULATION_MODE: u32 = 16;
-
 /// Wake kernels are cut at this many radii (exp(−16) ≈ 1.1e−7 of the peak).
 pub const WAKE_CUTOFF_RADII: f64 = 4.0;
 
@@ -155,7 +152,6 @@ impl CurrentField {
     /// Advance the stateful terms (Gauss–Markov, gusts, wake history) from t_s to t_s + dt_s;
     /// sources are the robots in scenario order, at time t_s.
     pub fn advance(&mut self, t_s: f64, dt_s: f64, sources: &[WakeSource]) {
-        let dt_s = if dt_s.is_finite() { dt_s.max(0.0) } else { 0.0 };
         let new_time_s = t_s + dt_s;
         if let Some(g) = &mut self.gauss_markov {
             g.advance(dt_s);
@@ -304,17 +300,10 @@ impl Circulation {
             Some(b) => (b.length_m, b.width_m, true),
             None => (cfg.domain_m, cfg.domain_m, false),
         };
-        // guard against a degenerate (unvalidated) size; keeps every number finite
-        let length_m = if length_m > 0.0 { length_m } else { 1.0 };
-        let width_m = if width_m > 0.0 { width_m } else { 1.0 };
-        let modes = cfg.max_mode.clamp(1, MAX_CIRCULATION_MODE) as usize;
+        let modes = cfg.max_mode as usize;
         let kx: Vec<f64> = (1..=modes).map(|n| n as f64 * PI / length_m).collect();
         let ky: Vec<f64> = (1..=modes).map(|m| m as f64 * PI / width_m).collect();
-        let period_s = if cfg.period_s > 0.0 {
-            cfg.period_s
-        } else {
-            1.0
-        };
+        let period_s = cfg.period_s;
         let mut rng = stream_rng(seed, STREAM_CIRCULATION);
         let count = modes * modes;
         let (mut amp, mut omega, mut phase) = (
@@ -447,17 +436,9 @@ struct Wakes {
 
 impl Wakes {
     fn new(cfg: &WakesConfig, pool: Option<PoolBounds>) -> Self {
-        let radius_m = if cfg.radius_m > 0.0 {
-            cfg.radius_m
-        } else {
-            1e-3
-        };
+        let radius_m = cfg.radius_m;
         let cutoff_m = WAKE_CUTOFF_RADII * radius_m;
-        let wave_speed_mps = if cfg.wave_speed_mps > 0.0 {
-            cfg.wave_speed_mps
-        } else {
-            1.0
-        };
+        let wave_speed_mps = cfg.wave_speed_mps;
         let att = cfg.attenuation;
         let mut images = Vec::new();
         if let Some(b) = pool {
@@ -632,14 +613,10 @@ impl Gusts {
         let mut g = Self {
             scale: cfg.scale,
             rate_hz: cfg.rate_hz,
-            duration_s: if cfg.duration_s > 0.0 {
-                cfg.duration_s
-            } else {
-                1.0
-            },
+            duration_s: cfg.duration_s,
             magnitude_mps: cfg.magnitude_mps,
-            inv_radius2: cfg.radius_m.filter(|r| *r > 0.0).map(|r| 1.0 / (r * r)),
-            region_m: (region_m.0.max(0.0), region_m.1.max(0.0)),
+            inv_radius2: cfg.radius_m.map(|r| 1.0 / (r * r)),
+            region_m,
             next_onset_s: f64::INFINITY,
             active: Vec::new(),
             rng: stream_rng(seed, STREAM_GUSTS),

@@ -7,10 +7,11 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Vector2, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::model::{CameraModel, Model, ObstacleGeometry};
 use crate::output::{self, OutputError};
-use crate::sensing::CameraModel;
+use crate::world::BodyState;
 
 /// COCO category of robots.
 pub const CATEGORY_ROBOT: u32 = 1;
@@ -48,8 +49,48 @@ pub struct LabelBody {
     pub shape: LabelShape,
 }
 
+/// The bodies of `model` at their true states, shaped for the labels (track ids: robots first).
+pub fn label_bodies(
+    model: &Model,
+    robots: &[BodyState],
+    obstacles: &[BodyState],
+) -> Vec<LabelBody> {
+    let robot_labels = robots
+        .iter()
+        .zip(model.robots())
+        .enumerate()
+        .map(|(i, (s, r))| LabelBody {
+            id: r.id.clone(),
+            track_id: i as u32,
+            category_id: CATEGORY_ROBOT,
+            position_m: s.position_m,
+            velocity_mps: s.velocity_mps,
+            yaw_rad: s.yaw_rad,
+            shape: LabelShape::Robot(r.plant.collision_radius_m),
+        });
+    let obstacle_labels = obstacles
+        .iter()
+        .zip(model.obstacles())
+        .enumerate()
+        .map(|(j, (s, o))| LabelBody {
+            id: o.id.clone(),
+            track_id: (robots.len() + j) as u32,
+            category_id: CATEGORY_OBSTACLE,
+            position_m: s.position_m,
+            velocity_mps: s.velocity_mps,
+            yaw_rad: s.yaw_rad,
+            shape: match o.geometry {
+                ObstacleGeometry::Ball { radius_m } => LabelShape::Ball(radius_m),
+                ObstacleGeometry::Cylinder { radius_m, height_m } => {
+                    LabelShape::Cylinder(radius_m, height_m)
+                }
+            },
+        });
+    robot_labels.chain(obstacle_labels).collect()
+}
+
 /// One body's label in one frame.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameLabel {
     /// Body id.
     pub id: String,
@@ -138,83 +179,135 @@ pub fn labels_for(camera: &CameraModel, bodies: &[LabelBody]) -> Vec<FrameLabel>
         .collect()
 }
 
-#[derive(Debug, Clone, Serialize)]
-struct CocoImage {
-    id: u64,
-    file_name: String,
-    width: u32,
-    height: u32,
-    t_s: f64,
+/// An image of `coco.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CocoImage {
+    /// Image id (the frame number).
+    pub id: u64,
+    /// `images/NNNNNN.png`.
+    pub file_name: String,
+    /// Width, px.
+    pub width: u32,
+    /// Height, px.
+    pub height: u32,
+    /// Simulated time of the frame, s.
+    pub t_s: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
-struct CocoAnnotation {
-    id: u64,
-    image_id: u64,
-    category_id: u32,
-    track_id: u32,
-    bbox: [f64; 4],
-    area: f64,
-    iscrowd: u8,
-    centre_px: [f64; 2],
-    depth_m: f64,
+/// An annotation of `coco.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CocoAnnotation {
+    /// Annotation id (1-based).
+    pub id: u64,
+    /// The image's id.
+    pub image_id: u64,
+    /// [`CATEGORY_ROBOT`] or [`CATEGORY_OBSTACLE`].
+    pub category_id: u32,
+    /// Stable track id across frames.
+    pub track_id: u32,
+    /// `[x, y, width, height]`, px.
+    pub bbox: [f64; 4],
+    /// Box area, px².
+    pub area: f64,
+    /// Always 0.
+    pub iscrowd: u8,
+    /// Where the body's centre projects, px.
+    pub centre_px: [f64; 2],
+    /// Depth of the body's centre below the surface, m.
+    pub depth_m: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
-struct CocoCategory {
-    id: u32,
-    name: &'static str,
-    supercategory: &'static str,
+/// A category of `coco.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CocoCategory {
+    /// Category id.
+    pub id: u32,
+    /// `robot` or `obstacle`.
+    pub name: String,
+    /// `body`.
+    pub supercategory: String,
 }
 
-#[derive(Debug, Clone, Serialize)]
-struct Coco {
-    images: Vec<CocoImage>,
-    annotations: Vec<CocoAnnotation>,
-    categories: Vec<CocoCategory>,
+/// `coco.json`: the dataset's images, annotations and categories.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Coco {
+    /// The frames.
+    pub images: Vec<CocoImage>,
+    /// The labels.
+    pub annotations: Vec<CocoAnnotation>,
+    /// Robot and obstacle.
+    pub categories: Vec<CocoCategory>,
 }
 
 /// The camera of one frame, as written in its ground-truth JSON.
-#[derive(Debug, Clone, Serialize)]
-struct CameraJson {
-    width_px: u32,
-    height_px: u32,
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameCamera {
+    /// Image width, px.
+    pub width_px: u32,
+    /// Image height, px.
+    pub height_px: u32,
     /// Row-major 3×3 K.
-    intrinsics: [[f64; 3]; 3],
+    pub intrinsics: [[f64; 3]; 3],
     /// Row-major 4×4 world_from_camera.
-    world_from_camera: [[f64; 4]; 4],
+    pub world_from_camera: [[f64; 4]; 4],
     /// Row-major 3×4 P = K [R | t] with [R | t] = camera_from_world (the pinhole part).
-    pixel_from_world: [[f64; 4]; 3],
+    pub pixel_from_world: [[f64; 4]; 3],
     /// Radial lens distortion [k1, k2] applied after P in normalised coordinates (zeros: none).
-    distortion_k: [f64; 2],
+    pub distortion_k: [f64; 2],
 }
 
-#[derive(Debug, Clone, Serialize)]
-struct BodyJson {
-    id: String,
-    track_id: u32,
-    category_id: u32,
-    position_m: [f64; 3],
-    velocity_mps: [f64; 3],
-    yaw_rad: f64,
+/// A body's true state in a frame's ground-truth JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameBody {
+    /// Body id.
+    pub id: String,
+    /// Stable track id.
+    pub track_id: u32,
+    /// Category.
+    pub category_id: u32,
+    /// Position, m.
+    pub position_m: [f64; 3],
+    /// Velocity, m/s.
+    pub velocity_mps: [f64; 3],
+    /// Yaw, rad.
+    pub yaw_rad: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
-struct GroundTruthJson<'a> {
-    frame: u64,
-    t_s: f64,
-    image: &'a str,
-    camera: CameraJson,
-    bodies: Vec<BodyJson>,
-    labels: &'a [FrameLabel],
+/// `gt/NNNNNN.json`: a frame's ground truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameGroundTruth {
+    /// Frame number in the run.
+    pub frame: u64,
+    /// Simulated time of the frame, s.
+    pub t_s: f64,
+    /// The image, relative to the dataset folder.
+    pub image: String,
+    /// The camera that took it.
+    pub camera: FrameCamera,
+    /// Every body's true state.
+    pub bodies: Vec<FrameBody>,
+    /// Every visible body's label.
+    pub labels: Vec<FrameLabel>,
 }
 
-fn camera_json(camera: &CameraModel) -> CameraJson {
+impl FrameGroundTruth {
+    /// Read a `gt/NNNNNN.json`.
+    pub fn read(path: &Path) -> Result<Self, OutputError> {
+        let text = std::fs::read_to_string(path).map_err(output::io_err(path))?;
+        serde_json::from_str(&text).map_err(|e| OutputError::Parse {
+            path: path.to_path_buf(),
+            line: e.line(),
+            message: e.to_string(),
+        })
+    }
+}
+
+fn camera_json(camera: &CameraModel) -> FrameCamera {
     let k = camera.intrinsics();
     let m = camera.world_from_camera.to_homogeneous();
     let cfw = camera.world_from_camera.inverse().to_homogeneous();
     let p = k * cfw.fixed_view::<3, 4>(0, 0);
-    CameraJson {
+    FrameCamera {
         width_px: camera.width_px,
         height_px: camera.height_px,
         intrinsics: std::array::from_fn(|r| std::array::from_fn(|c| k[(r, c)])),
@@ -246,13 +339,13 @@ impl FrameDataset {
                 categories: vec![
                     CocoCategory {
                         id: CATEGORY_ROBOT,
-                        name: "robot",
-                        supercategory: "body",
+                        name: "robot".to_string(),
+                        supercategory: "body".to_string(),
                     },
                     CocoCategory {
                         id: CATEGORY_OBSTACLE,
-                        name: "obstacle",
-                        supercategory: "body",
+                        name: "obstacle".to_string(),
+                        supercategory: "body".to_string(),
                     },
                 ],
             },
@@ -305,14 +398,14 @@ impl FrameDataset {
             yolo.as_bytes(),
         )?;
 
-        let gt = GroundTruthJson {
+        let gt = FrameGroundTruth {
             frame: index,
             t_s,
-            image: &image_name,
+            image: image_name.clone(),
             camera: camera_json(camera),
             bodies: bodies
                 .iter()
-                .map(|b| BodyJson {
+                .map(|b| FrameBody {
                     id: b.id.clone(),
                     track_id: b.track_id,
                     category_id: b.category_id,
@@ -321,7 +414,7 @@ impl FrameDataset {
                     yaw_rad: b.yaw_rad,
                 })
                 .collect(),
-            labels: &labels,
+            labels: labels.clone(),
         };
         output::write_json(&self.dir.join(format!("gt/{stem}.json")), &gt)?;
 

@@ -8,7 +8,8 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use shoal::scenario::{load_scenario, Override, Scenario, ScenarioError};
+use shoal::scenario::{Override, ScenarioError};
+use shoal::Model;
 
 /// shoal: a simulator for teams of small underwater robots (MOAC-AMPC).
 #[derive(Parser)]
@@ -139,7 +140,7 @@ fn main() -> ExitCode {
             seed,
             set,
         } => {
-            let scenario = match load_or_report(&file, seed, &set) {
+            let model = match load_or_report(&file, seed, &set) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
@@ -147,7 +148,7 @@ fn main() -> ExitCode {
             let flag = Arc::clone(&interrupt);
             let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
             let count = count.map(|n| usize::try_from(n).unwrap_or(usize::MAX));
-            match shoal::run::write_frame_dataset(&scenario, &out, every, count, Some(interrupt)) {
+            match shoal::run::write_frame_dataset(&model, &out, every, count, Some(interrupt)) {
                 Ok(s) => {
                     if !cli.quiet {
                         println!(
@@ -192,19 +193,21 @@ fn main() -> ExitCode {
             no_plots,
             frames_every,
         } => {
-            let scenario = match load_or_report(&file, seed, &set) {
+            let model = match load_or_report(&file, seed, &set) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            if let Some(bad) = dump_qp.iter().find(|d| d.robot_index(&scenario).is_none()) {
+            if let Some(bad) = dump_qp.iter().find(|d| d.robot_index(&model).is_none()) {
                 eprintln!(
                     "error: --dump-qp {}:{}: no robot `{}` in {} (ids: {})",
                     bad.robot,
                     bad.step,
                     bad.robot,
                     file.display(),
-                    (0..scenario.robots.len())
-                        .map(|i| scenario.robot_id(i))
+                    model
+                        .robots()
+                        .iter()
+                        .map(|r| r.id.as_str())
                         .collect::<Vec<_>>()
                         .join(", ")
                 );
@@ -216,7 +219,7 @@ fn main() -> ExitCode {
                 plots: !no_plots,
                 frames_every,
             };
-            match run(&scenario, out, cli.quiet, &outputs) {
+            match run(&model, out, cli.quiet, &outputs) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -247,7 +250,7 @@ fn load(
     file: &std::path::Path,
     seed: Option<u64>,
     set: &[Override],
-) -> Result<Scenario, ScenarioError> {
+) -> Result<Model, ScenarioError> {
     let mut overrides = set.to_vec();
     if let Some(seed) = seed {
         overrides.push(Override {
@@ -255,7 +258,7 @@ fn load(
             value: seed.to_string(),
         });
     }
-    load_scenario(file, &overrides)
+    Model::load_with(file, &overrides)
 }
 
 /// [`load`], with a bad file reported on stderr as the bad-input exit status.
@@ -263,7 +266,7 @@ fn load_or_report(
     file: &std::path::Path,
     seed: Option<u64>,
     set: &[Override],
-) -> Result<Scenario, ExitCode> {
+) -> Result<Model, ExitCode> {
     load(file, seed, set).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(EXIT_BAD_INPUT)
@@ -273,18 +276,18 @@ fn load_or_report(
 fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
     let mut bad = false;
     for f in files {
-        match load_scenario(f, set) {
-            Ok(s) => {
+        match Model::load_with(f, set) {
+            Ok(m) => {
                 // Each variant must make a valid scenario too.
                 let mut ok = true;
-                for v in &s.variants {
-                    if let Err(e) = s.variant(v) {
+                for v in m.variants() {
+                    if let Err(e) = m.variant(v) {
                         eprintln!("error: {}: variant `{}`: {e}", f.display(), v.name);
                         ok = false;
                     }
                 }
                 if ok {
-                    println!("{}: ok ({})", f.display(), s.name);
+                    println!("{}: ok ({})", f.display(), m.name());
                 } else {
                     bad = true;
                 }
@@ -420,30 +423,30 @@ fn run_options(
 }
 
 fn run(
-    scenario: &Scenario,
+    model: &Model,
     out: Option<PathBuf>,
     quiet: bool,
     outputs: &Outputs,
 ) -> anyhow::Result<ExitCode> {
-    let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(scenario));
+    let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(model));
     let interrupt = Arc::new(AtomicBool::new(false));
     {
         let flag = Arc::clone(&interrupt);
         // A second Ctrl-C while the run winds down is ignored: the outputs are being written.
         let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
     }
-    if !scenario.variants.is_empty() {
+    if !model.variants().is_empty() {
         let mut bars = Vec::new();
-        let combined = shoal::run::run_variants(scenario, &out_dir, |name| {
+        let combined = shoal::run::run_variants(model, &out_dir, |name| {
             if let Some(b) = bars.pop() {
                 indicatif::ProgressBar::finish_and_clear(&b);
             }
-            let bar = progress_bar(quiet, scenario.control_steps(), name);
+            let bar = progress_bar(quiet, model.control_steps(), name);
             let options = run_options(bar.as_ref(), &interrupt, outputs);
             bars.extend(bar);
             options
         })
-        .with_context(|| format!("running the variants of {}", scenario.name))?;
+        .with_context(|| format!("running the variants of {}", model.name()))?;
         for b in bars {
             b.finish_and_clear();
         }
@@ -461,7 +464,7 @@ fn run(
             }
         }
         if !quiet {
-            print_variants(&combined, &out_dir);
+            print!("{}", combined.text(&out_dir));
         }
         if outputs.plots {
             make_plots(&out_dir, quiet);
@@ -472,13 +475,13 @@ fn run(
             ExitCode::FAILURE
         });
     }
-    let bar = progress_bar(quiet, scenario.control_steps(), &scenario.name);
-    let summary = shoal::run::run_scenario(
-        scenario,
+    let bar = progress_bar(quiet, model.control_steps(), model.name());
+    let summary = shoal::run::run_model(
+        model,
         &out_dir,
         run_options(bar.as_ref(), &interrupt, outputs),
     )
-    .with_context(|| format!("running {}", scenario.name))?;
+    .with_context(|| format!("running {}", model.name()))?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -486,7 +489,7 @@ fn run(
         write_mcap_or_warn(&out_dir, quiet);
     }
     if !quiet {
-        print_summary(&summary, &out_dir);
+        print!("{}", summary.text(&out_dir));
     }
     if outputs.plots {
         make_plots(&out_dir, quiet);
@@ -517,192 +520,4 @@ fn make_plots(out_dir: &std::path::Path, quiet: bool) {
         Ok(_) => {}
         Err(e) => eprintln!("warning: plots not written: {e}"),
     }
-}
-
-/// The variants side by side: one column per variant, one row per key metric.
-fn print_variants(c: &shoal::run::VariantsSummary, out_dir: &std::path::Path) {
-    println!(
-        "{} (seed {}): {} variants",
-        c.scenario,
-        c.seed,
-        c.variants.len()
-    );
-    let mut rows: Vec<(String, Vec<String>)> = vec![
-        (
-            "status".into(),
-            c.variants
-                .iter()
-                .map(|v| format!("{:?}", v.summary.status))
-                .collect(),
-        ),
-        (
-            "contacts".into(),
-            c.variants
-                .iter()
-                .map(|v| v.summary.contacts.to_string())
-                .collect(),
-        ),
-        (
-            "min clearance m".into(),
-            c.variants
-                .iter()
-                .map(|v| {
-                    v.summary
-                        .min_clearance_m
-                        .map(|x| format!("{x:.3}"))
-                        .unwrap_or("-".into())
-                })
-                .collect(),
-        ),
-    ];
-    let n_robots = c
-        .variants
-        .first()
-        .map(|v| v.summary.robots.len())
-        .unwrap_or(0);
-    for i in 0..n_robots {
-        let id = c.variants[0].summary.robots[i].id.clone();
-        let col = |f: &dyn Fn(&shoal::metrics::RobotSummary) -> String| -> Vec<String> {
-            c.variants
-                .iter()
-                .map(|v| v.summary.robots.get(i).map(f).unwrap_or_default())
-                .collect()
-        };
-        rows.push((
-            format!("{id} rmse m"),
-            col(&|r| format!("{:.4}", r.tracking_rmse_m)),
-        ));
-        rows.push((
-            format!("{id} mse x m2"),
-            col(&|r| format!("{:.5}", r.tracking_mse_m2.x)),
-        ));
-        rows.push((
-            format!("{id} mse y m2"),
-            col(&|r| format!("{:.5}", r.tracking_mse_m2.y)),
-        ));
-        rows.push((
-            format!("{id} path m"),
-            col(&|r| format!("{:.3}", r.path_length_m)),
-        ));
-        rows.push((
-            format!("{id} goal s"),
-            col(&|r| {
-                r.time_to_goal_s
-                    .map(|t| format!("{t:.1}"))
-                    .unwrap_or("-".into())
-            }),
-        ));
-    }
-    let n_pairs = c
-        .variants
-        .first()
-        .map(|v| v.summary.pairs.len())
-        .unwrap_or(0);
-    for k in 0..n_pairs {
-        let p = &c.variants[0].summary.pairs[k];
-        let label = format!("{}~{} min d m", p.a, p.b);
-        rows.push((
-            label,
-            c.variants
-                .iter()
-                .map(|v| {
-                    v.summary
-                        .pairs
-                        .get(k)
-                        .map(|p| format!("{:.3}", p.min_distance_m))
-                        .unwrap_or_default()
-                })
-                .collect(),
-        ));
-    }
-    let w0 = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
-    let widths: Vec<usize> = c
-        .variants
-        .iter()
-        .enumerate()
-        .map(|(j, v)| {
-            rows.iter()
-                .map(|r| r.1[j].len())
-                .max()
-                .unwrap_or(0)
-                .max(v.name.len())
-        })
-        .collect();
-    let mut line = format!("  {:<w0$}", "");
-    for (v, w) in c.variants.iter().zip(&widths) {
-        line.push_str(&format!("  {:>w$}", v.name));
-    }
-    println!("{line}");
-    for (label, cells) in &rows {
-        let mut line = format!("  {label:<w0$}");
-        for (cell, w) in cells.iter().zip(&widths) {
-            line.push_str(&format!("  {cell:>w$}"));
-        }
-        println!("{line}");
-    }
-    println!("  outputs in {}", out_dir.display());
-}
-
-fn print_summary(s: &shoal::run::RunSummary, out_dir: &std::path::Path) {
-    println!(
-        "{}: {:?}, {:.1} s simulated in {:.2} s ({:.0}x real time), seed {}",
-        s.scenario, s.status, s.sim_time_s, s.wall_time_s, s.real_time_factor, s.seed
-    );
-    println!(
-        "  contacts {}  wall contacts {}  min clearance {}",
-        s.contacts,
-        s.wall_contacts,
-        s.min_clearance_m
-            .map(|c| format!("{c:.3} m"))
-            .unwrap_or_else(|| "-".to_string())
-    );
-    for r in &s.robots {
-        println!(
-            "  {:<12} rmse {:.3} m  path {:.2} m  goal {}  effort {:.1} N s",
-            r.id,
-            r.tracking_rmse_m,
-            r.path_length_m,
-            r.time_to_goal_s
-                .map(|t| format!("{t:.1} s"))
-                .unwrap_or_else(|| "not reached".to_string()),
-            r.control_effort_ns
-        );
-        if r.qp.solves > 0 {
-            println!(
-                "  {:<12} qp {} solves, {} failures, {} fallbacks, p50 {:.0} us, p99 {:.0} us, slack active {} steps",
-                "",
-                r.qp.solves,
-                r.qp.failures,
-                r.qp.fallbacks,
-                r.qp.p50_us.unwrap_or(0.0),
-                r.qp.p99_us.unwrap_or(0.0),
-                r.slack_active_steps
-            );
-        }
-    }
-    if let Some(t) = &s.tracker {
-        println!(
-            "  camera       {} frames, tracker recall {:.1} %, rmse {:.1} mm, {} id switches",
-            t.frames,
-            100.0 * t.recall,
-            1000.0 * t.rmse_m,
-            t.id_switches
-        );
-    }
-    if let Some(r) = &s.camera_renderer {
-        println!("  frames by    {r}");
-    }
-    if let Some(n) = s.frames_written {
-        println!(
-            "  frames       {n} written to {}",
-            out_dir.join("frames").display()
-        );
-    }
-    for p in &s.pairs {
-        println!(
-            "  {:<12} {:<12} min distance {:.3} m at {:.1} s, clearance {:.3} m, contacts {}",
-            p.a, p.b, p.min_distance_m, p.t_min_s, p.min_clearance_m, p.contacts
-        );
-    }
-    println!("  outputs in {}", out_dir.display());
 }

@@ -2,13 +2,15 @@
 //! distances, clearances and physical contacts, fed at every physics step.
 
 use nalgebra::Vector3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::control::{ControlOutput, ControlStatus};
-use crate::scenario::Scenario;
+use crate::model::Model;
+use crate::scenario::SensingMode;
+use crate::sensing::{FrameReport, ObservationStatus};
 
 /// Kind of a monitored pair.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PairKindLabel {
     /// Two robots.
@@ -17,8 +19,18 @@ pub enum PairKindLabel {
     RobotObstacle,
 }
 
+impl PairKindLabel {
+    /// `robot-robot` or `robot-obstacle`, as written.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::RobotRobot => "robot-robot",
+            Self::RobotObstacle => "robot-obstacle",
+        }
+    }
+}
+
 /// Per-axis values.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Axes {
     /// x component.
     pub x: f64,
@@ -39,7 +51,7 @@ impl From<Vector3<f64>> for Axes {
 }
 
 /// Summary of one robot.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotSummary {
     /// Robot id.
     pub id: String,
@@ -70,7 +82,7 @@ pub struct RobotSummary {
 }
 
 /// A robot's QP statistics. Latencies are wall-clock: they differ between runs of one seed.
-#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct QpSummary {
     /// QPs solved (whatever the outcome).
     pub solves: u64,
@@ -96,7 +108,7 @@ pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
 }
 
 /// Summary of one monitored pair.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PairSummary {
     /// First body id.
     pub a: String,
@@ -124,6 +136,29 @@ pub struct PairSummary {
     pub a_at_first_contact_m: Option<[f64; 3]>,
     /// Position of `b` at the first contact, m.
     pub b_at_first_contact_m: Option<[f64; 3]>,
+}
+
+/// How the vision tracker did against ground truth over a run (camera mode).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct TrackerStats {
+    /// Camera frames processed.
+    pub frames: u64,
+    /// Fraction of body sightings (bodies × frames) the tracker fixed and the filter accepted.
+    pub recall: f64,
+    /// RMSE of the accepted fixes against the true positions (horizontal), m.
+    pub rmse_m: f64,
+    /// Fixes closer to another body's true position than to their own track's body.
+    pub id_switches: u64,
+}
+
+/// Running sums behind [`TrackerStats`].
+#[derive(Debug, Clone, Copy, Default)]
+struct TrackerAcc {
+    frames: u64,
+    sightings: u64,
+    accepted: u64,
+    sq_err_m2: f64,
+    id_switches: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -175,20 +210,21 @@ pub struct Metrics {
     pairs: Vec<PairAcc>,
     wall_touching: Vec<bool>,
     wall_contacts: u64,
+    tracker: Option<TrackerAcc>,
 }
 
 impl Metrics {
-    /// Empty metrics for `scenario`; pairs are robot–robot (i < j) then robot–obstacle.
-    pub fn new(scenario: &Scenario, reference_lengths_m: Vec<f64>) -> Self {
-        let n = scenario.robots.len();
-        let robots = scenario
-            .robots
+    /// Empty metrics for `model`; pairs are robot–robot (i < j) then robot–obstacle.
+    pub fn new(model: &Model, reference_lengths_m: Vec<f64>) -> Self {
+        let robots_m = model.robots();
+        let n = robots_m.len();
+        let robots = robots_m
             .iter()
             .map(|r| RobotAcc {
                 sq_err: Vector3::zeros(),
                 samples: 0,
                 path_length_m: 0.0,
-                last_position_m: Vector3::from(r.start_m),
+                last_position_m: r.start_m,
                 time_to_goal_s: None,
                 effort_ns: 0.0,
                 max_abs_tau_n: 0.0,
@@ -209,32 +245,73 @@ impl Metrics {
                     i,
                     j,
                     PairKindLabel::RobotRobot,
-                    scenario.robots[i].plant.avoidance_radius_m
-                        + scenario.robots[j].plant.avoidance_radius_m,
+                    robots_m[i].plant.avoidance_radius_m + robots_m[j].plant.avoidance_radius_m,
                 ));
             }
         }
-        for i in 0..n {
-            for (j, o) in scenario.obstacles.iter().enumerate() {
+        for (i, r) in robots_m.iter().enumerate() {
+            for (j, o) in model.obstacles().iter().enumerate() {
                 pairs.push(PairAcc::new(
                     i,
                     j,
                     PairKindLabel::RobotObstacle,
-                    scenario.robots[i].plant.avoidance_radius_m + o.avoidance_radius(),
+                    r.plant.avoidance_radius_m + o.avoidance_radius_m,
                 ));
             }
         }
         Self {
-            robot_ids: (0..n).map(|i| scenario.robot_id(i)).collect(),
-            obstacle_ids: (0..scenario.obstacles.len())
-                .map(|j| scenario.obstacle_id(j))
-                .collect(),
+            robot_ids: robots_m.iter().map(|r| r.id.clone()).collect(),
+            obstacle_ids: model.obstacles().iter().map(|o| o.id.clone()).collect(),
             reference_lengths_m,
             robots,
             pairs,
             wall_touching: vec![false; n],
             wall_contacts: 0,
+            tracker: (model.sensing_mode() == SensingMode::Camera).then(TrackerAcc::default),
         }
+    }
+
+    /// A camera frame's outcome against the bodies' true positions (robots, then obstacles).
+    pub fn observe_frame(&mut self, report: &FrameReport, truth_m: &[Vector3<f64>]) {
+        let Some(st) = self.tracker.as_mut() else {
+            return;
+        };
+        st.frames += 1;
+        for (k, obs) in report
+            .robots
+            .iter()
+            .chain(report.obstacles.iter())
+            .enumerate()
+        {
+            st.sightings += 1;
+            let accepted = matches!(
+                obs.status,
+                ObservationStatus::Accepted | ObservationStatus::Restarted
+            );
+            if let (true, Some(fix), Some(own)) = (accepted, obs.fix_m, truth_m.get(k)) {
+                st.accepted += 1;
+                let e = (fix - own).xy().norm();
+                st.sq_err_m2 += e * e;
+                let nearest = truth_m
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| (fix - a.1).xy().norm().total_cmp(&(fix - b.1).xy().norm()))
+                    .map(|(n, _)| n);
+                if nearest != Some(k) {
+                    st.id_switches += 1;
+                }
+            }
+        }
+    }
+
+    /// The tracker's statistics so far (`camera` mode only).
+    pub fn tracker_stats(&self) -> Option<TrackerStats> {
+        self.tracker.map(|st| TrackerStats {
+            frames: st.frames,
+            recall: st.accepted as f64 / st.sightings.max(1) as f64,
+            rmse_m: (st.sq_err_m2 / st.accepted.max(1) as f64).sqrt(),
+            id_switches: st.id_switches,
+        })
     }
 
     /// Number of monitored pairs.
@@ -475,7 +552,7 @@ mod tests {
     use super::*;
 
     /// Two robots 2 m apart in open water, then the bodies in `more` (TOML), for the pair tests.
-    fn open_water_with(more: &str) -> Scenario {
+    fn open_water_with(more: &str) -> Model {
         let text = r#"
             name = "t"
             duration_s = 1.0
@@ -486,10 +563,10 @@ mod tests {
             [[robots]]
             start_m = [2.0, 0.0, -0.3]
         "#;
-        toml::from_str(&format!("{text}{more}")).unwrap()
+        Model::from_toml(&format!("{text}{more}"), "t.toml", &[]).unwrap()
     }
 
-    fn two_robots_in_open_water() -> Scenario {
+    fn two_robots_in_open_water() -> Model {
         open_water_with("")
     }
 

@@ -9,14 +9,21 @@
 
 use nalgebra::{Rotation3, Vector3};
 
-use crate::control::ReferenceHorizon;
+use crate::model::{Model, RobotModel};
 use crate::scenario::{
     CenterConfig, CenterKind, FormationConfig, FormationShape, ReferenceConfig, ReferenceKind,
-    RobotConfig, Scenario,
 };
 
-/// Goal tolerance when the scenario gives none, m.
-pub const DEFAULT_GOAL_TOLERANCE_M: f64 = 0.05;
+/// The reference over the prediction horizon: sample k is at t + k·T, k = 0..=Np.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReferenceHorizon {
+    /// Reference positions, m.
+    pub position_m: Vec<Vector3<f64>>,
+    /// Reference velocities, m/s.
+    pub velocity_mps: Vec<Vector3<f64>>,
+    /// Reference yaw, rad.
+    pub yaw_rad: f64,
+}
 
 /// A piecewise-linear reference travelled at constant speed, then held at its end.
 #[derive(Debug, Clone, PartialEq)]
@@ -35,13 +42,22 @@ pub struct PathReference {
 
 impl PathReference {
     /// The reference of a robot as its scenario block describes it.
-    pub fn from_robot(robot: &RobotConfig) -> Self {
-        let start = Vector3::from(robot.start_m);
-        Self::from_config(start, robot.yaw_rad, &robot.reference)
+    pub fn from_robot(robot: &RobotModel) -> Self {
+        Self::from_config(
+            robot.start_m,
+            robot.yaw_rad,
+            &robot.reference,
+            robot.goal_tolerance_m,
+        )
     }
 
-    /// A reference from `start_m` following `config`, keeping `yaw_rad`.
-    pub fn from_config(start_m: Vector3<f64>, yaw_rad: f64, config: &ReferenceConfig) -> Self {
+    /// A reference from `start_m` following `config` (validated), keeping `yaw_rad`.
+    pub fn from_config(
+        start_m: Vector3<f64>,
+        yaw_rad: f64,
+        config: &ReferenceConfig,
+        goal_tolerance_m: f64,
+    ) -> Self {
         let mut points_m = vec![start_m];
         match config.kind {
             ReferenceKind::Hold => {}
@@ -60,14 +76,14 @@ impl PathReference {
         }
         let speed_mps = match config.kind {
             ReferenceKind::Hold => 0.0,
-            _ => config.speed_mps.unwrap_or(0.0).max(0.0),
+            _ => config.speed_mps.unwrap_or(0.0),
         };
         Self {
             points_m,
             arc_m,
             speed_mps,
             yaw_rad,
-            goal_tolerance_m: config.goal_tolerance_m.unwrap_or(DEFAULT_GOAL_TOLERANCE_M),
+            goal_tolerance_m,
         }
     }
 
@@ -114,21 +130,6 @@ impl PathReference {
         }
         let dir = (b - a) / len;
         (a + dir * (s - self.arc_m[seg]), dir * self.speed_mps)
-    }
-
-    /// The reference at t, t + T, …, t + np·T.
-    pub fn horizon(&self, t_s: f64, period_s: f64, np: usize) -> ReferenceHorizon {
-        let mut h = ReferenceHorizon {
-            position_m: Vec::with_capacity(np + 1),
-            velocity_mps: Vec::with_capacity(np + 1),
-            yaw_rad: self.yaw_rad,
-        };
-        for k in 0..=np {
-            let (p, v) = self.sample(t_s + k as f64 * period_s);
-            h.position_m.push(p);
-            h.velocity_mps.push(v);
-        }
-        h
     }
 }
 
@@ -180,6 +181,7 @@ impl CenterTrajectory {
                         speed_mps: Some(config.speed_mps),
                         goal_tolerance_m: None,
                     },
+                    0.0,
                 ))
             }
         }
@@ -272,6 +274,8 @@ pub enum Reference {
         rotate: bool,
         /// Yaw the robot keeps, rad.
         yaw_rad: f64,
+        /// Distance to the goal under which it counts as reached, m.
+        goal_tolerance_m: f64,
     },
 }
 
@@ -279,27 +283,28 @@ pub enum Reference {
 const VELOCITY_FD_S: f64 = 1e-4;
 
 impl Reference {
-    /// Every robot's reference in `scenario`.
-    pub fn for_scenario(scenario: &Scenario) -> Vec<Reference> {
-        let mut refs: Vec<Reference> = scenario
-            .robots
+    /// Every robot's reference in `model`.
+    pub fn for_model(model: &Model) -> Vec<Reference> {
+        let robots = model.robots();
+        let mut refs: Vec<Reference> = robots
             .iter()
             .map(|r| Reference::Path(PathReference::from_robot(r)))
             .collect();
-        if let Some(f) = &scenario.formation {
+        if let Some(f) = &model.scenario().formation {
             let members: Vec<usize> = f
                 .members
                 .clone()
-                .unwrap_or_else(|| (0..scenario.robots.len()).collect());
+                .unwrap_or_else(|| (0..robots.len()).collect());
             let offsets = formation_offsets(f, members.len());
-            let center = CenterTrajectory::from_config(&f.center, scenario.duration_s);
+            let center = CenterTrajectory::from_config(&f.center, model.duration_s());
             for (slot, &i) in members.iter().enumerate() {
                 if let (Some(r), Some(off)) = (refs.get_mut(i), offsets.get(slot)) {
                     *r = Reference::Formation {
                         center: center.clone(),
                         offset_f_m: *off,
                         rotate: f.rotate_with_heading,
-                        yaw_rad: scenario.robots[i].yaw_rad,
+                        yaw_rad: robots[i].yaw_rad,
+                        goal_tolerance_m: robots[i].goal_tolerance_m,
                     };
                 }
             }
@@ -357,7 +362,9 @@ impl Reference {
     pub fn goal_tolerance_m(&self) -> f64 {
         match self {
             Self::Path(p) => p.goal_tolerance_m(),
-            Self::Formation { .. } => DEFAULT_GOAL_TOLERANCE_M,
+            Self::Formation {
+                goal_tolerance_m, ..
+            } => *goal_tolerance_m,
         }
     }
 
@@ -414,6 +421,7 @@ mod tests {
                 speed_mps: Some(0.5),
                 ..ReferenceConfig::default()
             },
+            0.05,
         )
     }
 
@@ -461,6 +469,7 @@ mod tests {
                 offset_f_m: *o,
                 rotate: true,
                 yaw_rad: 0.0,
+                goal_tolerance_m: 0.05,
             })
             .collect();
         for t in [0.0, 7.3, 20.0, 55.0] {
@@ -485,7 +494,7 @@ mod tests {
 
     #[test]
     fn horizon_samples_every_period() {
-        let h = line().horizon(0.0, 0.1, 20);
+        let h = Reference::Path(line()).horizon(0.0, 0.1, 20);
         assert_eq!(h.position_m.len(), 21);
         assert!((h.position_m[20].x - 1.0).abs() < 1e-12);
     }

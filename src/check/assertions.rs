@@ -1,15 +1,14 @@
 //! Evaluating a run's summary against its `[assert]` limits: each limit gives one
 //! [`AssertionResult`] with the measured value, the limit, and where and when the worst case was.
 
-use serde::Serialize;
-use serde_json::Value;
+use serde::{Deserialize, Serialize};
 
-use crate::metrics::PairSummary;
-use crate::run::{RunStatus, RunSummary};
+use crate::metrics::{PairSummary, RobotSummary};
 use crate::scenario::AssertConfig;
+use crate::summary::{RunStatus, Summary};
 
 /// Outcome of one assertion.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// The limit holds.
@@ -32,7 +31,7 @@ impl Outcome {
 }
 
 /// Where and when the worst case of a metric happened.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Worst {
     /// The robot, or the pair's first body (always a robot).
     pub a: String,
@@ -210,46 +209,12 @@ fn robot_worst(id: &str, t_s: Option<f64>) -> Worst {
     }
 }
 
-/// A whole number at `path` below robot `i` of the summary's JSON, if reported.
-fn robot_u64(json: &Value, i: usize, path: &[&str]) -> Option<u64> {
-    let mut v = json.get("robots")?.get(i)?;
-    for key in path {
-        v = v.get(key)?;
-    }
-    v.as_u64()
-}
-
-/// The camera tracker's localisation RMSE, m, wherever a summary reports it: a top-level
-/// `tracker` table (`rmse_m`, `localisation_rmse_m` or `position_rmse_m`), else the worst of the
-/// robots' `tracker_rmse_m` / `tracker.rmse_m`.
-fn tracker_rmse(json: &Value) -> Option<(f64, Option<String>)> {
-    const KEYS: [&str; 3] = ["rmse_m", "localisation_rmse_m", "position_rmse_m"];
-    if let Some(t) = json.get("tracker").filter(|t| t.is_object()) {
-        if let Some(v) = KEYS.iter().find_map(|k| t.get(k).and_then(Value::as_f64)) {
-            return Some((v, None));
-        }
-    }
-    let robots = json.get("robots")?.as_array()?;
-    robots
-        .iter()
-        .filter_map(|r| {
-            let v = r
-                .get("tracker_rmse_m")
-                .and_then(Value::as_f64)
-                .or_else(|| r.get("tracker")?.get("rmse_m")?.as_f64())?;
-            let id = r.get("id").and_then(Value::as_str).map(str::to_string);
-            Some((v, id))
-        })
-        .reduce(|a, b| if b.0 > a.0 { b } else { a })
-}
-
-/// The worst robot of a per-robot whole number, or `None` when no robot reports it.
-fn worst_robot_u64(summary: &RunSummary, json: &Value, path: &[&str]) -> Option<(u64, String)> {
+/// The robot with the largest `value`, if there are robots.
+fn worst_robot(summary: &Summary, value: impl Fn(&RobotSummary) -> u64) -> Option<(u64, String)> {
     summary
         .robots
         .iter()
-        .enumerate()
-        .filter_map(|(i, r)| robot_u64(json, i, path).map(|v| (v, r.id.clone())))
+        .map(|r| (value(r), r.id.clone()))
         .reduce(|a, b| if b.0 > a.0 { b } else { a })
 }
 
@@ -265,14 +230,7 @@ fn pair_at_min(p: &PairSummary) -> Worst {
 
 /// Every assertion of `limits` on `summary`, in the order of the `[assert]` fields; a run that
 /// stopped before `duration_s` adds a failing `complete` first.
-pub fn evaluate(
-    limits: &AssertConfig,
-    summary: &RunSummary,
-    duration_s: f64,
-) -> Vec<AssertionResult> {
-    // Metrics that other work adds to the summary (QP counts, the tracker) are read from its
-    // JSON, so that they are checked as soon as a summary carries them.
-    let json = serde_json::to_value(summary).unwrap_or(Value::Null);
+pub fn evaluate(limits: &AssertConfig, summary: &Summary, duration_s: f64) -> Vec<AssertionResult> {
     let mut out = Vec::new();
 
     if summary.status != RunStatus::Complete {
@@ -402,31 +360,22 @@ pub fn evaluate(
         out.push(r);
     }
 
-    for (metric, path, limit, unit, what) in [
+    type Count = fn(&RobotSummary) -> u64;
+    let counts: [(&str, Option<u64>, &'static str, Count); 2] = [
         (
             "max_slack_active_steps",
-            &["slack_active_steps"][..],
             limits.max_slack_active_steps,
             "steps",
-            "slack_active_steps",
+            |r| r.slack_active_steps,
         ),
-        (
-            "max_qp_failures",
-            &["qp", "failures"][..],
-            limits.max_qp_failures,
-            "failures",
-            "qp.failures",
-        ),
-    ] {
+        ("max_qp_failures", limits.max_qp_failures, "failures", |r| {
+            r.qp.failures
+        }),
+    ];
+    for (metric, limit, unit, value) in counts {
         let Some(limit) = limit else { continue };
-        out.push(match worst_robot_u64(summary, &json, path) {
-            None => skipped(
-                metric,
-                limit as f64,
-                "<=",
-                unit,
-                &format!("the summary reports no {what} (not counted by this build)"),
-            ),
+        out.push(match worst_robot(summary, value) {
+            None => skipped(metric, limit as f64, "<=", unit, "the run has no robots"),
             Some((v, id)) => upper(
                 metric,
                 Some(v as f64),
@@ -438,7 +387,7 @@ pub fn evaluate(
     }
 
     if let Some(limit) = limits.max_tracker_rmse_m {
-        out.push(match tracker_rmse(&json) {
+        out.push(match &summary.tracker {
             None => skipped(
                 "max_tracker_rmse_m",
                 limit,
@@ -446,13 +395,7 @@ pub fn evaluate(
                 "m",
                 "the summary has no tracker (sensing is not `camera`)",
             ),
-            Some((v, id)) => upper(
-                "max_tracker_rmse_m",
-                Some(v),
-                limit,
-                "m",
-                id.map(|id| robot_worst(&id, None)),
-            ),
+            Some(t) => upper("max_tracker_rmse_m", Some(t.rmse_m), limit, "m", None),
         });
     }
     out
@@ -469,28 +412,5 @@ mod tests {
         assert_eq!(num(-0.00001), "0");
         assert_eq!(num(12.34567), "12.3457");
         assert_eq!(num(-1.5), "-1.5");
-    }
-
-    #[test]
-    fn extra_metrics_are_read_from_the_json_when_present() {
-        let json: Value = serde_json::json!({
-            "robots": [
-                {"id": "a", "slack_active_steps": 3, "qp": {"failures": 0}},
-                {"id": "b", "slack_active_steps": 7, "qp": {"failures": 2}}
-            ],
-            "tracker": {"rmse_m": 0.02}
-        });
-        assert_eq!(robot_u64(&json, 1, &["slack_active_steps"]), Some(7));
-        assert_eq!(robot_u64(&json, 1, &["qp", "failures"]), Some(2));
-        assert_eq!(robot_u64(&json, 2, &["qp", "failures"]), None);
-        assert_eq!(tracker_rmse(&json), Some((0.02, None)));
-        let per_robot: Value = serde_json::json!({
-            "robots": [{"id": "a", "tracker_rmse_m": 0.01}, {"id": "b", "tracker_rmse_m": 0.03}]
-        });
-        assert_eq!(
-            tracker_rmse(&per_robot),
-            Some((0.03, Some("b".to_string())))
-        );
-        assert_eq!(tracker_rmse(&serde_json::json!({"robots": []})), None);
     }
 }

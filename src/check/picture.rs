@@ -8,9 +8,10 @@ use std::path::Path;
 use nalgebra::Vector3;
 use plotters::prelude::*;
 
-use crate::scenario::{PoolKind, Scenario};
-use crate::sim::SimError;
-use crate::sim::Simulation;
+use crate::driver::{drive, Flow, Observer};
+use crate::model::Model;
+use crate::output::OutputError;
+use crate::sim::{SimError, Simulation};
 
 /// Longest side of the picture, px.
 const MAX_SIDE_PX: f64 = 900.0;
@@ -68,50 +69,67 @@ struct Body {
     highlighted: bool,
 }
 
-/// Replay `scenario` up to `t_s` (None: its end) and draw that moment into the PNG at `path`.
+/// Replay `model` up to `t_s` (None: its end) and draw that moment into the PNG at `path`.
 pub fn draw_moment(
-    scenario: &Scenario,
+    model: &Model,
     t_s: Option<f64>,
     highlight: Option<&Highlight>,
     path: &Path,
 ) -> Result<(), PictureError> {
-    let t_s = t_s.unwrap_or(scenario.duration_s);
-    let bodies = replay(scenario, t_s, highlight)?;
-    draw(scenario, &bodies, path).map_err(|message| PictureError::Draw {
+    let t_s = t_s.unwrap_or(model.duration_s());
+    let bodies = replay(model, t_s, highlight)?;
+    draw(model, &bodies, path).map_err(|message| PictureError::Draw {
         path: path.display().to_string(),
         message,
     })
 }
 
+/// Records every body's position at each control step until a step starts after `until_s`.
+struct Trail {
+    until_s: f64,
+    times: Vec<f64>,
+    /// Robots, then obstacles.
+    samples: Vec<Vec<Vector3<f64>>>,
+}
+
+impl Observer for Trail {
+    fn step(&mut self, sim: &Simulation) -> Result<Flow, OutputError> {
+        let Some(r) = sim.last_step() else {
+            return Ok(Flow::Continue);
+        };
+        self.times.push(r.t_s);
+        for (k, s) in r.robots.iter().chain(&r.obstacles).enumerate() {
+            if let Some(trail) = self.samples.get_mut(k) {
+                trail.push(s.position_m);
+            }
+        }
+        // Step until a record starts after t (or the run ends): the records bracket t.
+        Ok(if r.t_s > self.until_s {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    }
+}
+
 /// Control-step states up to `t_s`, and every body at `t_s` (interpolated between control steps,
 /// exact for the highlighted pair).
-fn replay(
-    scenario: &Scenario,
-    t_s: f64,
-    highlight: Option<&Highlight>,
-) -> Result<Vec<Body>, SimError> {
-    let n = scenario.robots.len();
-    let m = scenario.obstacles.len();
-    let mut times = Vec::new();
-    let mut samples: Vec<Vec<Vector3<f64>>> = vec![Vec::new(); n + m];
-    let mut sim = Simulation::new(scenario)?;
-    // Step until a record starts after t (or the run ends): the records bracket t.
-    while !sim.finished() {
-        let r = sim.step();
-        times.push(r.t_s);
-        for (i, s) in r.robots.iter().enumerate() {
-            samples[i].push(s.position_m);
-        }
-        for (j, s) in r.obstacles.iter().enumerate() {
-            samples[n + j].push(s.position_m);
-        }
-        if r.t_s > t_s {
-            break;
-        }
-    }
-    let ids: Vec<String> = (0..n)
-        .map(|i| scenario.robot_id(i))
-        .chain((0..m).map(|j| scenario.obstacle_id(j)))
+fn replay(model: &Model, t_s: f64, highlight: Option<&Highlight>) -> Result<Vec<Body>, SimError> {
+    let n = model.robots().len();
+    let m = model.obstacles().len();
+    let mut trail = Trail {
+        until_s: t_s,
+        times: Vec::new(),
+        samples: vec![Vec::new(); n + m],
+    };
+    let mut sim = Simulation::new(model)?;
+    let _ = drive(&mut sim, &mut [&mut trail], None);
+    let Trail { times, samples, .. } = trail;
+    let ids: Vec<&String> = model
+        .robots()
+        .iter()
+        .map(|r| &r.id)
+        .chain(model.obstacles().iter().map(|o| &o.id))
         .collect();
     let mut bodies = Vec::with_capacity(n + m);
     for (k, s) in samples.into_iter().enumerate() {
@@ -125,7 +143,7 @@ fn replay(
             }
             (b, None) => s[b - 1],
         };
-        let id = &ids[k];
+        let id = ids[k];
         let mut highlighted = false;
         if let Some(h) = highlight {
             if &h.a == id {
@@ -139,15 +157,15 @@ fn replay(
         let mut trail: Vec<Vector3<f64>> = s.into_iter().take(before.max(1)).collect();
         trail.push(now);
         let (avoidance_radius_m, collider_radius_m, colour) = if k < n {
-            let p = &scenario.robots[k].plant;
+            let p = &model.robots()[k].plant;
             (
                 p.avoidance_radius_m,
                 p.collision_radius_m,
                 ROBOT_COLOURS[k % ROBOT_COLOURS.len()],
             )
         } else {
-            let o = &scenario.obstacles[k - n];
-            (o.avoidance_radius(), o.radius_m, OBSTACLE_COLOUR)
+            let o = &model.obstacles()[k - n];
+            (o.avoidance_radius_m, o.geometry.radius_m(), OBSTACLE_COLOUR)
         };
         bodies.push(Body {
             trail_m: trail,
@@ -162,9 +180,9 @@ fn replay(
 }
 
 /// World rectangle to draw: the pool, or the bodies and trails with a margin.
-fn extent(scenario: &Scenario, bodies: &[Body]) -> (f64, f64, f64, f64) {
-    if scenario.pool.kind == PoolKind::Pool {
-        return (0.0, 0.0, scenario.pool.length_m, scenario.pool.width_m);
+fn extent(model: &Model, bodies: &[Body]) -> (f64, f64, f64, f64) {
+    if let Some(pool) = model.pool() {
+        return (0.0, 0.0, pool.length_m, pool.width_m);
     }
     let mut lo = (f64::INFINITY, f64::INFINITY);
     let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
@@ -186,8 +204,8 @@ fn extent(scenario: &Scenario, bodies: &[Body]) -> (f64, f64, f64, f64) {
     )
 }
 
-fn draw(scenario: &Scenario, bodies: &[Body], path: &Path) -> Result<(), String> {
-    let (x0, y0, x1, y1) = extent(scenario, bodies);
+fn draw(model: &Model, bodies: &[Body], path: &Path) -> Result<(), String> {
+    let (x0, y0, x1, y1) = extent(model, bodies);
     let (dx, dy) = ((x1 - x0).max(1e-3), (y1 - y0).max(1e-3));
     let scale = (MAX_SIDE_PX - 2.0 * BORDER_PX) / dx.max(dy);
     let w = (dx * scale + 2.0 * BORDER_PX).round() as u32;
@@ -211,7 +229,7 @@ fn draw(scenario: &Scenario, bodies: &[Body], path: &Path) -> Result<(), String>
         WATER_COLOUR.filled(),
     ))
     .map_err(e)?;
-    if scenario.pool.kind == PoolKind::Pool {
+    if model.pool().is_some() {
         root.draw(&Rectangle::new(
             [corner_lo, corner_hi],
             WALL_COLOUR.stroke_width(3),

@@ -13,47 +13,14 @@ pub mod vo;
 pub use mpc::{MpcController, MpcStats, MpcStepInfo, MpcVariant};
 pub use pd::PdController;
 pub use qp::{QpDump, QpForm};
+// What a controller is given, as its producers define it.
+pub use crate::planning::ReferenceHorizon;
+pub use crate::sensing::{BodyEstimate, RobotEstimate};
 
+use dyn_clone::DynClone;
 use nalgebra::Vector3;
 
 use crate::scenario::{ControllerConfig, ControllerKind, PlantConfig};
-
-/// What the controller knows of its own robot (an estimate, not ground truth in general).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RobotEstimate {
-    /// Position in the world frame, m.
-    pub position_m: Vector3<f64>,
-    /// Velocity in the world frame, m/s.
-    pub velocity_mps: Vector3<f64>,
-    /// Yaw about +z, rad.
-    pub yaw_rad: f64,
-    /// Yaw rate, rad/s.
-    pub yaw_rate_radps: f64,
-}
-
-/// Another body the robot must avoid (an obstacle or another robot), as estimated.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BodyEstimate {
-    /// Position in the world frame, m.
-    pub position_m: Vector3<f64>,
-    /// Velocity in the world frame, m/s.
-    pub velocity_mps: Vector3<f64>,
-    /// Avoidance radius, m.
-    pub avoidance_radius_m: f64,
-    /// True for another robot, false for an obstacle.
-    pub is_robot: bool,
-}
-
-/// The reference over the prediction horizon: sample k is at t + k·T, k = 0..=Np.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct ReferenceHorizon {
-    /// Reference positions, m.
-    pub position_m: Vec<Vector3<f64>>,
-    /// Reference velocities, m/s.
-    pub velocity_mps: Vec<Vector3<f64>>,
-    /// Reference yaw, rad.
-    pub yaw_rad: f64,
-}
 
 /// Everything a controller sees at one control step.
 #[derive(Debug, Clone, Copy)]
@@ -97,6 +64,9 @@ pub enum ControlStatus {
     Ok,
     /// The controller failed and a safe fallback command was sent; the reason says why.
     Fallback(String),
+    /// The controller could not run at all (a user's controller raised an error): the
+    /// simulation step fails with this reason and nothing reaches the physics.
+    Error(String),
 }
 
 /// One control step's result.
@@ -114,9 +84,27 @@ pub struct ControlOutput {
     pub qp_failed: bool,
 }
 
-/// A controller of one robot.
-pub trait Controller: Send {
-    /// Prediction steps it wants in the reference horizon (0 for none beyond k = 0).
+impl ControlOutput {
+    /// A command that is the controller's own answer (no solver, no slack).
+    pub fn from_command(command: Command) -> Self {
+        Self {
+            command,
+            status: ControlStatus::Ok,
+            slack_active: false,
+            solve_us: None,
+            qp_failed: false,
+        }
+    }
+}
+
+/// A controller of one robot: the built-in ones, or yours ([`crate::Simulation::set_controller`]).
+///
+/// Each control step it is given what the robot's sensing and planning give it
+/// ([`ControlInput`]: its own estimate, the reference over its horizon, the neighbours'
+/// estimates, the last force) and returns a body-force command. A controller is `Clone` (any
+/// `#[derive(Clone)]` type is), so that a snapshot of a simulation carries it with its state.
+pub trait Controller: DynClone + Send {
+    /// Prediction steps it wants in the reference horizon (0: only the sample at k = 0).
     fn horizon(&self) -> usize;
     /// One control step.
     fn step(&mut self, input: &ControlInput<'_>) -> ControlOutput;
@@ -125,6 +113,8 @@ pub trait Controller: Send {
         None
     }
 }
+
+dyn_clone::clone_trait_object!(Controller);
 
 /// Build the controller `config` describes for a robot with `plant`; `seed` (derived per robot
 /// from the scenario seed by the caller) drives RS-AMPC's random escape draws.
@@ -146,14 +136,15 @@ pub fn build_controller(
 /// Replace a non-finite command by zero force: the last line of defence before actuation.
 pub fn sanitize(output: ControlOutput) -> ControlOutput {
     if output.command.is_finite() {
-        output
-    } else {
-        ControlOutput {
-            command: Command::default(),
-            status: ControlStatus::Fallback("non-finite command".to_string()),
-            slack_active: output.slack_active,
-            solve_us: output.solve_us,
-            qp_failed: output.qp_failed,
-        }
+        return output;
+    }
+    let status = match output.status {
+        ControlStatus::Error(e) => ControlStatus::Error(e),
+        _ => ControlStatus::Fallback("non-finite command".to_string()),
+    };
+    ControlOutput {
+        command: Command::default(),
+        status,
+        ..output
     }
 }

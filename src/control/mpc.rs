@@ -99,7 +99,7 @@ pub struct MpcStepInfo {
 }
 
 /// An MPC-family controller of one robot.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct MpcController {
     variant: MpcVariant,
     cfg: ControllerConfig,
@@ -125,8 +125,8 @@ fn mix_seed(seed: u64, stream: u64) -> u64 {
 }
 
 impl MpcController {
-    /// A controller of `variant` with the parameters of `config`; `seed` drives RS-AMPC's
-    /// draws (mixed with `config.rs_seed_stream`). `config` should have passed validation.
+    /// A controller of `variant` with the parameters of `config` (validated: 1 ≤ Nc ≤ Np);
+    /// `seed` drives RS-AMPC's draws (mixed with `config.rs_seed_stream`).
     pub fn new(config: &ControllerConfig, variant: MpcVariant, seed: u64) -> Self {
         Self {
             variant,
@@ -143,7 +143,7 @@ impl MpcController {
                 tau_max_n: config.tau_max_n,
             },
             solver: QpSolver::new(SolverOptions {
-                max_iter: config.solver_max_iter.max(1),
+                max_iter: config.solver_max_iter,
                 reuse: config.solver_reuse,
             }),
             qp: QpProblem::default(),
@@ -185,11 +185,11 @@ impl MpcController {
     }
 
     fn np(&self) -> usize {
-        self.cfg.np.max(1)
+        self.cfg.np
     }
 
     fn nc(&self) -> usize {
-        self.cfg.nc.clamp(1, self.np())
+        self.cfg.nc
     }
 
     fn clamp_tau(&self, a: usize, tau: f64) -> f64 {

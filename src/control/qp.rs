@@ -26,21 +26,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::model::Prediction;
-
-/// Which QP formulation the MPC controllers hand to clarabel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum QpForm {
-    /// Condensed while its dense part is small, dims·Nc·(n_vo·Np + Nc) ≤ 700 entries, else
-    /// sparse: the faster of the two on either side in `benches/mpc.rs` (the default).
-    #[default]
-    Auto,
-    /// Variables Δτ over Nc (and ε): dense Hessian Θᵀ Q Θ + R (eq 14).
-    Condensed,
-    /// Variables positions, velocities and forces over the horizon (and ε) tied by the model
-    /// as equality constraints: larger but sparse.
-    Sparse,
-}
+pub use crate::scenario::QpForm;
 
 impl QpForm {
     /// The concrete form for a QP of `dims` axes, horizons `np`/`nc` and `n_vo` VO
@@ -740,10 +726,32 @@ impl Pattern {
 pub struct QpSolver {
     options: SolverOptions,
     solver: Option<(Pattern, DefaultSolver<f64>)>,
+    /// The problem the kept solver was set up with: its equilibration, computed at set-up,
+    /// scales every later update, so a copy of the solver is set up from it again.
+    setup_qp: Option<QpProblem>,
     /// Solvers built from scratch.
     pub setups: u64,
     /// Steps that only updated the kept solver's data.
     pub updates: u64,
+}
+
+impl Clone for QpSolver {
+    /// A solver in the same state: set up from the same problem, so that its next solve (which
+    /// updates every datum first) gives the same bytes as the original's.
+    fn clone(&self) -> Self {
+        let solver = self.setup_qp.as_ref().and_then(|qp| {
+            DefaultSolver::new(&qp.p, &qp.q, &qp.a, &qp.b, &qp.cones, self.settings())
+                .ok()
+                .map(|s| (Pattern::of(qp), s))
+        });
+        Self {
+            options: self.options,
+            setup_qp: solver.as_ref().and(self.setup_qp.clone()),
+            solver,
+            setups: self.setups,
+            updates: self.updates,
+        }
+    }
 }
 
 impl std::fmt::Debug for QpSolver {
@@ -762,6 +770,7 @@ impl QpSolver {
         Self {
             options,
             solver: None,
+            setup_qp: None,
             setups: 0,
             updates: 0,
         }
@@ -806,12 +815,16 @@ impl QpSolver {
         }
         if !reused {
             self.solver = None;
+            self.setup_qp = None;
             let settings = self.settings();
             let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 DefaultSolver::new(&qp.p, &qp.q, &qp.a, &qp.b, &qp.cones, settings)
             }));
             match built {
-                Ok(Ok(s)) => self.solver = Some((Pattern::of(qp), s)),
+                Ok(Ok(s)) => {
+                    self.solver = Some((Pattern::of(qp), s));
+                    self.setup_qp = self.options.reuse.then(|| qp.clone());
+                }
                 Ok(Err(e)) => return Err(format!("clarabel setup: {e}")),
                 Err(_) => return Err("clarabel setup panicked".to_string()),
             }
@@ -825,6 +838,7 @@ impl QpSolver {
         let solved = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| solver.solve()));
         if solved.is_err() {
             self.solver = None;
+            self.setup_qp = None;
             return Err("clarabel solve panicked".to_string());
         }
         let solve_us = started.elapsed().as_secs_f64() * 1e6;

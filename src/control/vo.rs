@@ -29,6 +29,7 @@ use rand_chacha::ChaCha8Rng;
 use super::model::Prediction;
 use super::qp::{QpBounds, VoRow};
 use super::BodyEstimate;
+pub use crate::scenario::VoThresholdMeasure;
 
 /// Where the robot stands with respect to one neighbour's VO.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -207,24 +208,10 @@ impl VoGeometry {
     }
 }
 
-/// The active VOs: every neighbour whose centre is closer than `threshold_m`, with
-/// r = `robot_radius_m` + its radius + `margin_m`. In the plane (`planar`) z is ignored.
-/// What the VO threshold is compared with.
-///
-/// The paper's pool runs start avoiding "when the distance between the robot and the obstacle
-/// is 0.7 m", while its Fig 11 sets a 1.2 m threshold for a 1.2 m radius sum, which only a
-/// threshold on the clearance can honour: we default to the clearance and keep the other.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum VoThresholdMeasure {
-    /// Centre distance minus both avoidance radii (default).
-    #[default]
-    Clearance,
-    /// Centre distance.
-    Centre,
-}
-
-/// Neighbours within the threshold (measured as `measure` says) and their cones.
+/// The active VOs: every neighbour within `threshold_m` of the robot, the distance measured as
+/// `measure` says (by default the clearance: centre distance minus both avoidance radii), each
+/// with its cone of radius r = `robot_radius_m` + its radius + `margin_m`. In the plane
+/// (`planar`) z is ignored.
 pub fn active_vos(
     robot_position_m: &Vector3<f64>,
     robot_radius_m: f64,

@@ -40,7 +40,7 @@ fn draw_frame(data: &RunData, k: usize, buf: &mut [u8]) -> Result<(), String> {
         .map_or(0.0, |s| s.t_s);
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            format!("{}  t = {t_s:5.1} s", data.scenario.name),
+            format!("{}  t = {t_s:5.1} s", data.model.scenario().name),
             (FONT, 14),
         )
         .margin(5)

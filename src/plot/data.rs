@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 
 use super::{io_err, PlotError};
-use crate::output::TRAJECTORY_HEADER;
-use crate::scenario::Scenario;
+use crate::model::Model;
+use crate::output::{read_trajectory, RowKind};
+use crate::summary::Summary;
 
 /// One row of `trajectory.csv` for one body.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,63 +50,80 @@ pub struct Track {
 pub struct RunData {
     /// The folder.
     pub dir: PathBuf,
-    /// The resolved scenario.
-    pub scenario: Scenario,
-    /// `summary.json` as JSON.
-    pub summary: serde_json::Value,
+    /// The resolved scenario, compiled.
+    pub model: Model,
+    /// `summary.json`.
+    pub summary: Summary,
     /// Robots first (scenario order), then obstacles.
     pub tracks: Vec<Track>,
-}
-
-fn parse_err(path: &Path, line: usize, message: impl Into<String>) -> PlotError {
-    PlotError::Parse {
-        path: path.to_path_buf(),
-        message: format!("line {line}: {}", message.into()),
-    }
 }
 
 impl RunData {
     /// Read `scenario.toml`, `summary.json` and `trajectory.csv` of `dir`.
     pub fn load(dir: &Path) -> Result<Self, PlotError> {
         let scenario_path = dir.join("scenario.toml");
-        let scenario = crate::scenario::load_scenario(&scenario_path, &[]).map_err(|e| {
-            PlotError::Scenario {
-                path: scenario_path.clone(),
-                source: Box::new(e),
-            }
+        let model = Model::load_with(&scenario_path, &[]).map_err(|e| PlotError::Scenario {
+            path: scenario_path.clone(),
+            source: Box::new(e),
         })?;
         let summary_path = dir.join("summary.json");
         let text = std::fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
-        let summary = serde_json::from_str(&text).map_err(|e| PlotError::Parse {
+        let summary = Summary::from_json(&text).map_err(|e| PlotError::Parse {
             path: summary_path.clone(),
             message: e.to_string(),
         })?;
-        let mut tracks: Vec<Track> = (0..scenario.robots.len())
-            .map(|i| Track {
-                id: scenario.robot_id(i),
+        let mut tracks: Vec<Track> = model
+            .robots()
+            .iter()
+            .enumerate()
+            .map(|(i, r)| Track {
+                id: r.id.clone(),
                 robot: true,
                 index: i,
-                radius_m: scenario.robots[i].plant.collision_radius_m,
-                avoidance_radius_m: scenario.robots[i].plant.avoidance_radius_m,
+                radius_m: r.plant.collision_radius_m,
+                avoidance_radius_m: r.plant.avoidance_radius_m,
                 samples: Vec::new(),
             })
             .collect();
-        tracks.extend((0..scenario.obstacles.len()).map(|j| Track {
-            id: scenario.obstacle_id(j),
+        tracks.extend(model.obstacles().iter().enumerate().map(|(j, o)| Track {
+            id: o.id.clone(),
             robot: false,
             index: j,
-            radius_m: scenario.obstacles[j].radius_m,
-            avoidance_radius_m: scenario.obstacles[j].avoidance_radius(),
+            radius_m: o.geometry.radius_m(),
+            avoidance_radius_m: o.avoidance_radius_m,
             samples: Vec::new(),
         }));
         let csv = dir.join("trajectory.csv");
         if csv.exists() {
-            let text = std::fs::read_to_string(&csv).map_err(io_err(&csv))?;
-            parse_trajectory(&csv, &text, &mut tracks)?;
+            let rows = read_trajectory(&csv).map_err(|e| PlotError::Parse {
+                path: csv.clone(),
+                message: e.to_string(),
+            })?;
+            for row in rows {
+                let robot = row.kind == RowKind::Robot;
+                let Some(track) = tracks
+                    .iter_mut()
+                    .find(|t| t.robot == robot && t.id == row.id)
+                else {
+                    return Err(PlotError::Parse {
+                        path: csv.clone(),
+                        message: format!("body `{}` is not in scenario.toml", row.id),
+                    });
+                };
+                track.samples.push(Sample {
+                    t_s: row.t_s,
+                    position_m: row.position_m,
+                    velocity_mps: row.velocity_mps,
+                    yaw_rad: row.yaw_rad,
+                    reference_m: row.reference_m,
+                    force_n: row.command_n,
+                    current_mps: row.current_mps,
+                });
+            }
         }
         Ok(Self {
             dir: dir.to_path_buf(),
-            scenario,
+            model,
             summary,
             tracks,
         })
@@ -153,63 +171,7 @@ impl RunData {
         let n = self.steps();
         match self.tracks.first() {
             Some(t) if n > 0 => (t.samples[0].t_s, t.samples[n - 1].t_s),
-            _ => (0.0, self.scenario.duration_s),
+            _ => (0.0, self.model.duration_s()),
         }
     }
-}
-
-fn parse_trajectory(path: &Path, text: &str, tracks: &mut [Track]) -> Result<(), PlotError> {
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default();
-    if header.trim() != TRAJECTORY_HEADER {
-        return Err(parse_err(path, 1, "not a shoal trajectory header"));
-    }
-    let columns = TRAJECTORY_HEADER.split(',').count();
-    for (n, line) in lines.enumerate() {
-        let line_no = n + 2;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != columns {
-            return Err(parse_err(
-                path,
-                line_no,
-                format!("{} fields, expected {columns}", f.len()),
-            ));
-        }
-        let num = |k: usize| -> Result<f64, PlotError> {
-            f[k].trim()
-                .parse::<f64>()
-                .map_err(|_| parse_err(path, line_no, format!("`{}` is not a number", f[k])))
-        };
-        let vec3 = |k: usize| -> Result<Vector3<f64>, PlotError> {
-            Ok(Vector3::new(num(k)?, num(k + 1)?, num(k + 2)?))
-        };
-        let opt3 = |k: usize| -> Result<Option<Vector3<f64>>, PlotError> {
-            if f[k].trim().is_empty() {
-                Ok(None)
-            } else {
-                vec3(k).map(Some)
-            }
-        };
-        let robot = f[2] == "robot";
-        let Some(track) = tracks.iter_mut().find(|t| t.robot == robot && t.id == f[1]) else {
-            return Err(parse_err(
-                path,
-                line_no,
-                format!("body `{}` is not in scenario.toml", f[1]),
-            ));
-        };
-        track.samples.push(Sample {
-            t_s: num(0)?,
-            position_m: vec3(3)?,
-            velocity_mps: vec3(6)?,
-            yaw_rad: num(9)?,
-            reference_m: opt3(10)?,
-            force_n: opt3(13)?,
-            current_mps: vec3(16)?,
-        });
-    }
-    Ok(())
 }

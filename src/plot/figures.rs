@@ -38,7 +38,7 @@ pub(crate) fn track_color(t: &Track) -> RGBColor {
 
 /// Plan-view extent (x0, x1, y0, y1) of the pool, or of everything drawn in open water.
 pub(crate) fn plan_extent(data: &RunData) -> (f64, f64, f64, f64) {
-    if let Some(b) = data.scenario.pool.bounds() {
+    if let Some(b) = data.model.scenario().pool.bounds() {
         return (0.0, b.length_m, 0.0, b.width_m);
     }
     let mut x0 = f64::INFINITY;
@@ -81,10 +81,10 @@ pub(crate) fn equal_aspect(e: (f64, f64, f64, f64), w: f64, h: f64) -> (f64, f64
     (cx - 0.5 * dx, cx + 0.5 * dx, cy - 0.5 * dy, cy + 0.5 * dy)
 }
 
-/// The desired path of each robot in plan (the references of `Reference::for_scenario`).
+/// The desired path of each robot in plan (the references of `Reference::for_model`).
 pub(crate) fn desired_paths(data: &RunData) -> Vec<Vec<(f64, f64)>> {
-    let refs = Reference::for_scenario(&data.scenario);
-    let (t0, t1) = (0.0, data.scenario.duration_s.max(0.0));
+    let refs = Reference::for_model(&data.model);
+    let (t0, t1) = (0.0, data.model.scenario().duration_s.max(0.0));
     let n = 400;
     refs.iter()
         .map(|r| {
@@ -128,8 +128,8 @@ pub(crate) fn instants(n: usize, count: usize) -> Vec<usize> {
 
 /// Robot pairs joined by formation links: the formation's members in a ring (or all robots).
 pub(crate) fn formation_links(data: &RunData) -> Vec<(usize, usize)> {
-    let n = data.scenario.robots.len();
-    let members: Vec<usize> = match &data.scenario.formation {
+    let n = data.model.scenario().robots.len();
+    let members: Vec<usize> = match &data.model.scenario().formation {
         Some(f) => f.members.clone().unwrap_or_else(|| (0..n).collect()),
         None => (0..n).collect(),
     };
@@ -317,7 +317,7 @@ fn arrow_scale(data: &RunData, len_m: f64) -> f64 {
 }
 
 fn pool_outline(data: &RunData) -> Option<Vec<(f64, f64)>> {
-    data.scenario.pool.bounds().map(|b| {
+    data.model.scenario().pool.bounds().map(|b| {
         vec![
             (0.0, 0.0),
             (b.length_m, 0.0),
@@ -358,7 +358,7 @@ impl Figure for TopDown<'_> {
         );
         let mut chart = plan_chart(
             root,
-            format!("{}: trajectories (top view)", data.scenario.name),
+            format!("{}: trajectories (top view)", data.model.scenario().name),
             (x0, x1, y0, y1),
         )?;
         if let Some(outline) = pool_outline(data) {
@@ -696,7 +696,7 @@ impl Figure for Distances<'_> {
         }
         panels(
             root,
-            &format!("{}: pair distances", data.scenario.name),
+            &format!("{}: pair distances", data.model.scenario().name),
             tr,
             vec![("distance (m)".to_string(), lines)],
         )
@@ -742,7 +742,12 @@ fn axis_panels<DB: DrawingBackend>(
             (format!("{symbol}_{} ({unit})", AXES[a]), lines)
         })
         .collect();
-    panels(root, &format!("{}: {what}", data.scenario.name), tr, p)
+    panels(
+        root,
+        &format!("{}: {what}", data.model.scenario().name),
+        tr,
+        p,
+    )
 }
 
 /// Fig 16, 19: control inputs τ per axis with their bounds.
@@ -762,7 +767,7 @@ impl Figure for Inputs<'_> {
         (SERIES_W, SERIES_H)
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let c = &self.data.scenario.controller;
+        let c = &self.data.model.scenario().controller;
         axis_panels(
             root,
             self.data,
@@ -784,7 +789,7 @@ impl Figure for Increments<'_> {
         "control_increments".to_string()
     }
     fn caption(&self) -> String {
-        let every = self.data.scenario.outputs.trajectory_every.max(1);
+        let every = self.data.model.scenario().outputs.trajectory_every.max(1);
         let note = if every > 1 {
             format!(" (rows are {every} control steps apart, so Δτ spans {every} steps)")
         } else {
@@ -799,7 +804,7 @@ impl Figure for Increments<'_> {
         (SERIES_W, SERIES_H)
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let c = &self.data.scenario.controller;
+        let c = &self.data.model.scenario().controller;
         axis_panels(
             root,
             self.data,
@@ -863,7 +868,7 @@ type GridArrow = ((f64, f64), (f64, f64));
 impl<'a> CurrentArrows<'a> {
     /// Re-simulate the field along the recorded run and sample it on a grid at 4 instants.
     pub fn new(data: &'a RunData) -> Self {
-        let s = &data.scenario;
+        let s = data.model.scenario();
         let mut field = CurrentField::new(&s.currents, s.pool.bounds(), s.seed);
         let active = field.is_active();
         let n = data.steps();
@@ -959,7 +964,7 @@ impl Figure for CurrentArrows<'_> {
             .fold(0.0, f64::max);
         let title = format!(
             "{}: current field (max {:.1} mm/s)",
-            data.scenario.name,
+            data.model.scenario().name,
             1000.0 * umax
         );
         let titled = root.titled(&title, (FONT, 22)).d()?;
@@ -1044,10 +1049,9 @@ fn variant_color(k: usize) -> RGBColor {
 /// The base scenario's name (a variant's scenario is named `<base>-<variant>`).
 fn base_name(runs: &[(String, RunData)]) -> String {
     runs.first().map_or_else(String::new, |(v, d)| {
-        d.scenario
-            .name
-            .strip_suffix(&format!("-{v}"))
-            .unwrap_or(&d.scenario.name)
+        let name = d.model.name();
+        name.strip_suffix(&format!("-{v}"))
+            .unwrap_or(name)
             .to_string()
     })
 }
@@ -1241,7 +1245,7 @@ fn variant_robot_panels<DB: DrawingBackend>(
     let Some((_, first)) = runs.first() else {
         return Ok(());
     };
-    let robots = first.scenario.robots.len().min(4);
+    let robots = first.model.scenario().robots.len().min(4);
     let p = (0..robots)
         .map(|i| {
             let lines = runs
@@ -1261,7 +1265,10 @@ fn variant_robot_panels<DB: DrawingBackend>(
                     })
                 })
                 .collect();
-            (format!("{} {unit}", first.scenario.robot_id(i)), lines)
+            (
+                format!("{} {unit}", first.model.scenario().robot_id(i)),
+                lines,
+            )
         })
         .collect();
     panels(

@@ -16,6 +16,8 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::summary::{AnySummary, VariantsSummary};
+
 pub use data::{RunData, Sample, Track};
 pub(crate) use figures::ROBOT_COLORS;
 
@@ -173,16 +175,12 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     ensure_font()?;
     let summary_path = dir.join("summary.json");
     let text = std::fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
-    let summary: serde_json::Value = serde_json::from_str(&text).map_err(|e| PlotError::Parse {
+    let summary: AnySummary = serde_json::from_str(&text).map_err(|e| PlotError::Parse {
         path: summary_path.clone(),
         message: e.to_string(),
     })?;
-    if let Some(variants) = summary.get("variants").and_then(|v| v.as_array()) {
-        let names: Vec<String> = variants
-            .iter()
-            .filter_map(|v| v.get("name").and_then(|n| n.as_str()).map(str::to_string))
-            .collect();
-        return plot_variants(dir, &summary, &names);
+    if let AnySummary::Variants(variants) = &summary {
+        return plot_variants(dir, variants);
     }
     let data = RunData::load(dir)?;
     let (mut files, written) = plot_single(&data)?;
@@ -224,15 +222,11 @@ fn plot_single(data: &RunData) -> Result<(Vec<PathBuf>, Vec<Written>), PlotError
     Ok((files, written))
 }
 
-fn plot_variants(
-    dir: &Path,
-    summary: &serde_json::Value,
-    names: &[String],
-) -> Result<Vec<PathBuf>, PlotError> {
+fn plot_variants(dir: &Path, summary: &VariantsSummary) -> Result<Vec<PathBuf>, PlotError> {
     let mut files = Vec::new();
     let mut runs = Vec::new();
     let mut per_variant = Vec::new();
-    for name in names {
+    for name in summary.variants.iter().map(|v| &v.name) {
         let data = RunData::load(&dir.join(name))?;
         let (f, written) = plot_single(&data)?;
         files.extend(f);

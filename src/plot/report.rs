@@ -4,10 +4,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use base64::Engine as _;
-use serde_json::Value;
 
 use super::data::RunData;
 use super::{io_err, PlotError, Written};
+use crate::metrics::{PairSummary, RobotSummary};
+use crate::summary::{Summary, VariantsSummary};
 
 const STYLE: &str = "body{font-family:sans-serif;max-width:1060px;margin:2em auto;color:#222}\
 h1{font-size:1.6em}h2{font-size:1.25em;border-bottom:1px solid #ccc;margin-top:1.6em}\
@@ -33,28 +34,41 @@ fn data_uri(path: &Path, mime: &str) -> Result<String, PlotError> {
     ))
 }
 
-fn cell(v: Option<&Value>) -> String {
-    match v {
-        None | Some(Value::Null) => "–".to_string(),
-        Some(Value::Number(n)) => match (n.as_u64(), n.as_f64()) {
-            (Some(u), _) => u.to_string(),
-            (None, Some(f)) if f.abs() >= 1000.0 || f == 0.0 => format!("{f:.0}"),
-            (None, Some(f)) if f.abs() >= 1.0 => format!("{f:.3}"),
-            (None, Some(f)) => format!("{f:.4}"),
-            _ => n.to_string(),
-        },
-        Some(Value::String(s)) => esc(s),
-        Some(Value::Bool(b)) => b.to_string(),
-        Some(other) => esc(&other.to_string()),
+/// One table cell, formatted as the report prints numbers.
+enum Cell {
+    /// A count.
+    Int(u64),
+    /// A measured value.
+    Num(f64),
+    /// Text (escaped when written).
+    Text(String),
+    /// Not measured.
+    None,
+}
+
+impl Cell {
+    fn opt(v: Option<f64>) -> Self {
+        v.map_or(Cell::None, Cell::Num)
+    }
+
+    fn html(&self) -> String {
+        match self {
+            Cell::None => "–".to_string(),
+            Cell::Int(u) => u.to_string(),
+            Cell::Num(f) if !f.is_finite() => f.to_string(),
+            Cell::Num(f) if f.abs() >= 1000.0 || *f == 0.0 => format!("{f:.0}"),
+            Cell::Num(f) if f.abs() >= 1.0 => format!("{f:.3}"),
+            Cell::Num(f) => format!("{f:.4}"),
+            Cell::Text(s) => esc(s),
+        }
     }
 }
 
-fn get<'a>(v: &'a Value, path: &str) -> Option<&'a Value> {
-    path.split('.').try_fold(v, |v, k| v.get(k))
-}
+/// A column: its header and how a row gives its cell.
+type Col<T> = (&'static str, fn(&T) -> Cell);
 
-/// A table with one row per element of `rows` and the given (header, JSON path) columns.
-fn table(out: &mut String, rows: &[Value], cols: &[(&str, &str)], prefix: Option<&str>) {
+/// A table with one row per element of `rows` (each tagged with `prefix`'s value, if any).
+fn table<T>(out: &mut String, rows: &[(Option<&str>, &T)], cols: &[Col<T>], prefix: Option<&str>) {
     out.push_str("<table><tr>");
     if let Some(p) = prefix {
         let _ = write!(out, "<th>{}</th>", esc(p));
@@ -63,65 +77,67 @@ fn table(out: &mut String, rows: &[Value], cols: &[(&str, &str)], prefix: Option
         let _ = write!(out, "<th>{}</th>", esc(h));
     }
     out.push_str("</tr>");
-    for r in rows {
+    for (tag, r) in rows {
         out.push_str("<tr>");
         if prefix.is_some() {
-            let _ = write!(out, "<td>{}</td>", cell(r.get("__variant")));
+            let _ = write!(out, "<td>{}</td>", esc(tag.unwrap_or("")));
         }
-        for (_, path) in cols {
-            let _ = write!(out, "<td>{}</td>", cell(get(r, path)));
+        for (_, cell) in cols {
+            let _ = write!(out, "<td>{}</td>", cell(r).html());
         }
         out.push_str("</tr>");
     }
     out.push_str("</table>");
 }
 
-const ROBOT_COLS: &[(&str, &str)] = &[
-    ("robot", "id"),
-    ("RMSE (m)", "tracking_rmse_m"),
-    ("MSE x (m²)", "tracking_mse_m2.x"),
-    ("MSE y (m²)", "tracking_mse_m2.y"),
-    ("MSE z (m²)", "tracking_mse_m2.z"),
-    ("path (m)", "path_length_m"),
-    ("ref. path (m)", "reference_length_m"),
-    ("excess", "path_excess_ratio"),
-    ("to goal (s)", "time_to_goal_s"),
-    ("effort (N s)", "control_effort_ns"),
-    ("max |τ| (N)", "max_abs_tau_n"),
-    ("max |Δτ| (N)", "max_abs_dtau_n"),
-    ("saturated", "saturated_steps"),
-    ("QP solves", "qp.solves"),
-    ("QP fails", "qp.failures"),
-    ("QP p50 (µs)", "qp.p50_us"),
+const ROBOT_COLS: &[Col<RobotSummary>] = &[
+    ("robot", |r| Cell::Text(r.id.clone())),
+    ("RMSE (m)", |r| Cell::Num(r.tracking_rmse_m)),
+    ("MSE x (m²)", |r| Cell::Num(r.tracking_mse_m2.x)),
+    ("MSE y (m²)", |r| Cell::Num(r.tracking_mse_m2.y)),
+    ("MSE z (m²)", |r| Cell::Num(r.tracking_mse_m2.z)),
+    ("path (m)", |r| Cell::Num(r.path_length_m)),
+    ("ref. path (m)", |r| Cell::Num(r.reference_length_m)),
+    ("excess", |r| Cell::opt(r.path_excess_ratio)),
+    ("to goal (s)", |r| Cell::opt(r.time_to_goal_s)),
+    ("effort (N s)", |r| Cell::Num(r.control_effort_ns)),
+    ("max |τ| (N)", |r| Cell::Num(r.max_abs_tau_n)),
+    ("max |Δτ| (N)", |r| Cell::Num(r.max_abs_dtau_n)),
+    ("saturated", |r| Cell::Int(r.saturated_steps)),
+    ("QP solves", |r| Cell::Int(r.qp.solves)),
+    ("QP fails", |r| Cell::Int(r.qp.failures)),
+    ("QP p50 (µs)", |r| Cell::opt(r.qp.p50_us)),
 ];
 
-const PAIR_COLS: &[(&str, &str)] = &[
-    ("a", "a"),
-    ("b", "b"),
-    ("kind", "kind"),
-    ("min distance (m)", "min_distance_m"),
-    ("min clearance (m)", "min_clearance_m"),
-    ("at (s)", "t_min_s"),
-    ("contacts", "contacts"),
+const PAIR_COLS: &[Col<PairSummary>] = &[
+    ("a", |p| Cell::Text(p.a.clone())),
+    ("b", |p| Cell::Text(p.b.clone())),
+    ("kind", |p| Cell::Text(p.kind.as_str().to_string())),
+    ("min distance (m)", |p| Cell::Num(p.min_distance_m)),
+    ("min clearance (m)", |p| Cell::Num(p.min_clearance_m)),
+    ("at (s)", |p| Cell::Num(p.t_min_s)),
+    ("contacts", |p| Cell::Int(p.contacts)),
 ];
 
-const RUN_COLS: &[(&str, &str)] = &[
-    ("status", "status"),
-    ("sim time (s)", "sim_time_s"),
-    ("control steps", "control_steps"),
-    ("contacts", "contacts"),
-    ("wall contacts", "wall_contacts"),
-    ("min clearance (m)", "min_clearance_m"),
-    ("tracker recall", "tracker.recall"),
-    ("tracker RMSE (m)", "tracker.rmse_m"),
-    ("wall time (s)", "wall_time_s"),
+const RUN_COLS: &[Col<Summary>] = &[
+    ("status", |s| Cell::Text(s.status.as_str().to_string())),
+    ("sim time (s)", |s| Cell::Num(s.sim_time_s)),
+    ("control steps", |s| Cell::Int(s.control_steps)),
+    ("contacts", |s| Cell::Int(s.contacts)),
+    ("wall contacts", |s| Cell::Int(s.wall_contacts)),
+    ("min clearance (m)", |s| Cell::opt(s.min_clearance_m)),
+    ("tracker recall", |s| Cell::opt(s.tracker.map(|t| t.recall))),
+    ("tracker RMSE (m)", |s| {
+        Cell::opt(s.tracker.map(|t| t.rmse_m))
+    }),
+    ("wall time (s)", |s| Cell::Num(s.wall_time_s)),
 ];
 
 /// The most camera frames a report shows.
 pub(crate) const MAX_REPORT_FRAMES: usize = 4;
 
 fn scenario_block(out: &mut String, data: &RunData) {
-    let s = &data.scenario;
+    let s = data.model.scenario();
     let pool = match s.pool.bounds() {
         Some(b) => format!(
             "pool {:.2} × {:.2} × {:.2} m",
@@ -146,15 +162,13 @@ fn scenario_block(out: &mut String, data: &RunData) {
             "bodies",
             format!("{} robots, {} obstacles", s.robots.len(), s.obstacles.len()),
         ),
-        ("controller", esc(&format!("{:?}", s.controller.kind))),
+        ("controller", esc(s.controller.kind.as_str())),
         (
             "sensing",
-            esc(
-                &match (&s.sensing.mode, get(&data.summary, "camera_renderer")) {
-                    (mode, Some(Value::String(r))) => format!("{mode:?}, frames by {r}"),
-                    (mode, _) => format!("{mode:?}"),
-                },
-            ),
+            esc(&match &data.summary.camera_renderer {
+                Some(r) => format!("{}, frames by {r}", s.sensing.mode.as_str()),
+                None => s.sensing.mode.as_str().to_string(),
+            }),
         ),
         (
             "formation",
@@ -243,13 +257,6 @@ fn page(title: &str, body: &str) -> String {
     )
 }
 
-fn arr(v: &Value, key: &str) -> Vec<Value> {
-    v.get(key)
-        .and_then(|a| a.as_array())
-        .cloned()
-        .unwrap_or_default()
-}
-
 /// The report of one run.
 pub(crate) fn write_single(
     data: &RunData,
@@ -258,16 +265,19 @@ pub(crate) fn write_single(
     path: &Path,
 ) -> Result<(), PlotError> {
     let mut b = String::new();
-    let _ = write!(b, "<h1>shoal run: {}</h1>", esc(&data.scenario.name));
+    let name = data.model.name();
+    let _ = write!(b, "<h1>shoal run: {}</h1>", esc(name));
     b.push_str("<h2>Scenario</h2>");
     scenario_block(&mut b, data);
+    let s = &data.summary;
     b.push_str("<h2>Run</h2>");
-    table(&mut b, std::slice::from_ref(&data.summary), RUN_COLS, None);
+    table(&mut b, &[(None, s)], RUN_COLS, None);
     b.push_str("<h2>Robots</h2>");
-    table(&mut b, &arr(&data.summary, "robots"), ROBOT_COLS, None);
-    let pairs = arr(&data.summary, "pairs");
-    if !pairs.is_empty() {
+    let robots: Vec<_> = s.robots.iter().map(|r| (None, r)).collect();
+    table(&mut b, &robots, ROBOT_COLS, None);
+    if !s.pairs.is_empty() {
         b.push_str("<h2>Pairs</h2>");
+        let pairs: Vec<_> = s.pairs.iter().map(|p| (None, p)).collect();
         table(&mut b, &pairs, PAIR_COLS, None);
     }
     b.push_str("<h2>Figures</h2>");
@@ -276,50 +286,41 @@ pub(crate) fn write_single(
     if let Some(run_dir) = path.parent() {
         camera_frames(&mut b, run_dir)?;
     }
-    std::fs::write(path, page(&data.scenario.name, &b)).map_err(io_err(path))
+    std::fs::write(path, page(name, &b)).map_err(io_err(path))
 }
 
 /// The report of a scenario with variants.
 pub(crate) fn write_variants(
-    summary: &Value,
+    summary: &VariantsSummary,
     runs: &[(String, RunData)],
     overlays: &[Written],
     per_variant: &[Vec<Written>],
     gif: &Path,
     path: &Path,
 ) -> Result<(), PlotError> {
-    let name = summary
-        .get("scenario")
-        .and_then(|s| s.as_str())
-        .unwrap_or("scenario");
+    let name = summary.scenario.as_str();
     let mut b = String::new();
     let _ = write!(b, "<h1>shoal run: {} (variants)</h1>", esc(name));
     if let Some((_, first)) = runs.first() {
         b.push_str("<h2>Scenario</h2>");
         scenario_block(&mut b, first);
     }
-    let tag = |key: &str| -> Vec<Value> {
-        runs.iter()
-            .flat_map(|(vname, d)| {
-                let mut rows = if key.is_empty() {
-                    vec![d.summary.clone()]
-                } else {
-                    arr(&d.summary, key)
-                };
-                for r in &mut rows {
-                    if let Some(o) = r.as_object_mut() {
-                        o.insert("__variant".to_string(), Value::String(vname.clone()));
-                    }
-                }
-                rows
-            })
-            .collect()
-    };
+    let rows: Vec<(Option<&str>, &Summary)> = runs
+        .iter()
+        .map(|(vname, d)| (Some(vname.as_str()), &d.summary))
+        .collect();
     b.push_str("<h2>Variants</h2>");
-    table(&mut b, &tag(""), RUN_COLS, Some("variant"));
+    table(&mut b, &rows, RUN_COLS, Some("variant"));
     b.push_str("<h2>Robots per variant</h2>");
-    table(&mut b, &tag("robots"), ROBOT_COLS, Some("variant"));
-    let pairs = tag("pairs");
+    let robots: Vec<_> = rows
+        .iter()
+        .flat_map(|(t, s)| s.robots.iter().map(move |r| (*t, r)))
+        .collect();
+    table(&mut b, &robots, ROBOT_COLS, Some("variant"));
+    let pairs: Vec<_> = rows
+        .iter()
+        .flat_map(|(t, s)| s.pairs.iter().map(move |p| (*t, p)))
+        .collect();
     if !pairs.is_empty() {
         b.push_str("<h2>Pairs per variant</h2>");
         table(&mut b, &pairs, PAIR_COLS, Some("variant"));

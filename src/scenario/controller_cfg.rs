@@ -3,8 +3,36 @@
 use serde::{Deserialize, Serialize};
 
 use super::FieldIssue;
-use crate::control::vo::VoThresholdMeasure;
-use crate::control::QpForm;
+
+/// Which QP formulation the MPC controllers hand to clarabel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum QpForm {
+    /// Condensed while its dense part is small, dims·Nc·(n_vo·Np + Nc) ≤ 700 entries, else
+    /// sparse: the faster of the two on either side in `benches/mpc.rs` (the default).
+    #[default]
+    Auto,
+    /// Variables Δτ over Nc (and ε): dense Hessian Θᵀ Q Θ + R (eq 14).
+    Condensed,
+    /// Variables positions, velocities and forces over the horizon (and ε) tied by the model
+    /// as equality constraints: larger but sparse.
+    Sparse,
+}
+
+/// What the VO threshold (`vo_threshold_m`) is compared with.
+///
+/// The paper's pool runs start avoiding "when the distance between the robot and the obstacle
+/// is 0.7 m", while its Fig 11 sets a 1.2 m threshold for a 1.2 m radius sum, which only a
+/// threshold on the clearance can honour: we default to the clearance and keep the other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VoThresholdMeasure {
+    /// Centre distance minus both avoidance radii (default).
+    #[default]
+    Clearance,
+    /// Centre distance.
+    Centre,
+}
 
 /// Which controller every robot runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -24,6 +52,17 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// The kind as a scenario file spells it (`moac-ampc`, …).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Pd => "pd",
+            Self::Mpc => "mpc",
+            Self::Ampc => "ampc",
+            Self::MoacAmpc => "moac-ampc",
+            Self::RsAmpc => "rs-ampc",
+        }
+    }
+
     /// True for the four QP-based controllers.
     pub fn is_mpc(self) -> bool {
         !matches!(self, ControllerKind::Pd)

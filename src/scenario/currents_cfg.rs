@@ -22,7 +22,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::FieldIssue;
-use crate::currents::MAX_CIRCULATION_MODE;
+/// Largest accepted `circulation.max_mode` (the cost of a sample grows as its square).
+pub const MAX_CIRCULATION_MODE: u32 = 16;
 
 fn one() -> f64 {
     1.0

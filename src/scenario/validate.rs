@@ -92,6 +92,18 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
         ));
     }
     scenario.sensing.camera.validate(&mut issues);
+    scenario
+        .sensing
+        .noise
+        .validate("sensing.noise", &mut issues);
+    scenario
+        .sensing
+        .tracker
+        .validate("sensing.tracker", &mut issues);
+    scenario
+        .sensing
+        .filter
+        .validate("sensing.filter", &mut issues);
     check_formation(scenario, &mut issues);
     check_variants(scenario, &mut issues);
     scenario.currents.validate(&mut issues);

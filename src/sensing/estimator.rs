@@ -49,6 +49,7 @@ pub struct FilterParams {
     pub initial_speed_sigma_mps: f64,
 }
 
+/// `x` when it is a finite number > 0, else 0 (the filters' own guard on raw numbers).
 fn nonneg(x: f64) -> f64 {
     if x.is_finite() && x > 0.0 {
         x
@@ -72,20 +73,17 @@ impl FilterParams {
         )
     }
 
+    /// From a validated config: the measurement sigmas are at least
+    /// [`crate::scenario::MIN_MEASUREMENT_SIGMA`] (a zero noise would make S singular).
     fn with(cfg: &FilterConfig, accel: f64, turn: f64) -> Self {
         Self {
-            // A zero measurement noise would make S singular: keep a floor of 0.1 mm.
-            position_sigma_m: nonneg(cfg.position_sigma_m).max(1e-4),
-            heading_sigma_rad: nonneg(cfg.heading_sigma_rad).max(1e-4),
-            accel_sigma_mps2: nonneg(accel),
-            turn_sigma_radps: nonneg(turn),
-            gate_chi2: if cfg.gate_chi2 > 0.0 {
-                cfg.gate_chi2
-            } else {
-                f64::INFINITY
-            },
-            course_baseline_s: nonneg(cfg.course_baseline_s),
-            initial_speed_sigma_mps: nonneg(cfg.initial_speed_sigma_mps),
+            position_sigma_m: cfg.position_sigma_m,
+            heading_sigma_rad: cfg.heading_sigma_rad,
+            accel_sigma_mps2: accel,
+            turn_sigma_radps: turn,
+            gate_chi2: cfg.gate_chi2,
+            course_baseline_s: cfg.course_baseline_s,
+            initial_speed_sigma_mps: cfg.initial_speed_sigma_mps,
         }
     }
 }

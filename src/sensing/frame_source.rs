@@ -8,8 +8,8 @@ use image::RgbImage;
 
 use super::render::{BodyKind, RenderError, Renderer, Scene, SceneBody, OBSTACLE_RGB};
 use super::synthetic::{self, SceneBodyKind, SceneStyle};
-use super::CameraModel;
-use crate::scenario::{FrameRenderer, ObstacleShape, PoolBounds, Scenario};
+use crate::model::{CameraModel, Model};
+use crate::scenario::{FrameRenderer, PoolBounds};
 use crate::world::BodyState;
 
 /// Random stream of the camera frames (sensor noise, caustics, waves, UAV drift).
@@ -29,18 +29,18 @@ pub enum FrameSource {
 }
 
 impl FrameSource {
-    /// The frame source `scenario` asks for (`sensing.camera.renderer`). With `auto`, no
+    /// The frame source `model` asks for (`sensing.camera.renderer`). With `auto`, no
     /// adapter falls back to the ray caster with a warning; with `wgpu` it is an error.
-    pub fn for_scenario(scenario: &Scenario) -> Result<Self, RenderError> {
-        let camera = &scenario.sensing.camera;
-        let seed = scenario.derived_seed(CAMERA_SEED_STREAM, 0);
+    pub fn for_model(model: &Model) -> Result<Self, RenderError> {
+        let camera = &model.sensing().camera;
+        let seed = model.derived_seed(CAMERA_SEED_STREAM, 0);
         let raycast = || Self::Raycast {
             style: SceneStyle {
-                floor_z_m: scenario.pool.bounds().map_or(-3.0, |p| -p.depth_m),
+                floor_z_m: model.pool().map_or(-3.0, |p| -p.depth_m),
                 seed,
                 ..SceneStyle::default()
             },
-            marker_height_m: scenario.sensing.tracker.marker_height_m,
+            marker_height_m: model.sensing().tracker.marker_height_m,
         };
         match camera.renderer {
             FrameRenderer::Raycast => Ok(raycast()),
@@ -125,44 +125,33 @@ impl FrameSource {
     }
 }
 
-/// The bodies of `scenario` in their states `robots` and `obstacles`, as the camera draws them:
-/// robot i wears the tracker's marker colour i (modulo the palette) at the tracker's marker
-/// size; obstacles are dark balls or posts.
+/// The bodies of `model` in their states `robots` and `obstacles`, as the camera draws them:
+/// robot i wears its marker colour at the tracker's marker size; obstacles are dark balls or
+/// posts.
 pub fn scene_bodies(
-    scenario: &Scenario,
+    model: &Model,
     robots: &[BodyState],
     obstacles: &[BodyState],
 ) -> Vec<SceneBody> {
-    let tracker = &scenario.sensing.tracker;
-    let palette = &tracker.marker_palette_rgb;
-    let robot_bodies = robots
-        .iter()
-        .zip(&scenario.robots)
-        .enumerate()
-        .map(|(i, (s, r))| SceneBody {
-            kind: BodyKind::Robot,
-            position_m: s.position_m,
-            yaw_rad: s.yaw_rad,
-            radius_m: r.plant.collision_radius_m,
-            height_m: None,
-            marker_rgb: palette
-                .get(i % palette.len().max(1))
-                .copied()
-                .unwrap_or_else(|| super::render::marker_rgb(i)),
-            marker_radius_m: tracker.marker_radius_m,
-        });
+    let marker_radius_m = model.sensing().tracker.marker_radius_m;
+    let robot_bodies = robots.iter().zip(model.robots()).map(|(s, r)| SceneBody {
+        kind: BodyKind::Robot,
+        position_m: s.position_m,
+        yaw_rad: s.yaw_rad,
+        radius_m: r.plant.collision_radius_m,
+        height_m: None,
+        marker_rgb: r.marker_rgb,
+        marker_radius_m,
+    });
     let obstacle_bodies = obstacles
         .iter()
-        .zip(&scenario.obstacles)
+        .zip(model.obstacles())
         .map(|(s, o)| SceneBody {
             kind: BodyKind::Obstacle,
             position_m: s.position_m,
             yaw_rad: s.yaw_rad,
-            radius_m: o.radius_m,
-            height_m: match o.shape {
-                ObstacleShape::Ball => None,
-                ObstacleShape::Cylinder => o.height_m,
-            },
+            radius_m: o.geometry.radius_m(),
+            height_m: o.geometry.height_m(),
             marker_rgb: OBSTACLE_RGB,
             marker_radius_m: 0.0,
         });

@@ -35,14 +35,6 @@ struct Sigmas {
     yaw_rate_radps: f64,
 }
 
-fn sigma(x: f64) -> f64 {
-    if x.is_finite() && x > 0.0 {
-        x
-    } else {
-        0.0
-    }
-}
-
 /// Truth + noise + latency.
 #[derive(Debug, Clone)]
 pub struct NoisySensor {
@@ -53,17 +45,17 @@ pub struct NoisySensor {
 }
 
 impl NoisySensor {
-    /// A sensor with `config`'s noise and latency, drawing from `seed`.
+    /// A sensor with `config`'s (validated) noise and latency, drawing from `seed`.
     pub fn new(config: &NoiseConfig, seed: u64) -> Self {
         Self {
             sigmas: Sigmas {
-                position_m: sigma(config.position_sigma_m),
-                velocity_mps: sigma(config.velocity_sigma_mps),
-                depth_m: sigma(config.depth_sigma_m),
-                yaw_rad: sigma(config.yaw_sigma_rad),
-                yaw_rate_radps: sigma(config.yaw_rate_sigma_radps),
+                position_m: config.position_sigma_m,
+                velocity_mps: config.velocity_sigma_mps,
+                depth_m: config.depth_sigma_m,
+                yaw_rad: config.yaw_sigma_rad,
+                yaw_rate_radps: config.yaw_rate_sigma_radps,
             },
-            latency_s: sigma(config.latency_s),
+            latency_s: config.latency_s,
             rng: ChaCha8Rng::seed_from_u64(seed),
             history: VecDeque::new(),
         }

@@ -214,16 +214,9 @@ fn hue_distance_deg(a: f64, b: f64) -> f64 {
 }
 
 impl Tracker {
-    /// A tracker for `config` (out-of-range values are clamped to usable ones).
+    /// A tracker for `config` (validated).
     pub fn new(config: &TrackerConfig) -> Self {
-        let mut cfg = config.clone();
-        cfg.hue_tolerance_deg = finite_or(cfg.hue_tolerance_deg, 20.0).clamp(1.0, 90.0);
-        cfg.acquire_stride_px = cfg.acquire_stride_px.max(1);
-        let [lo, hi] = cfg.area_ratio_range;
-        let lo = finite_or(lo, 0.7).max(0.0);
-        let hi = finite_or(hi, 1.6).max(lo);
-        cfg.area_ratio_range = [lo, hi];
-        cfg.search_margin_m = finite_or(cfg.search_margin_m, 0.1).max(0.0);
+        let cfg = config.clone();
         let palette_hue_deg = cfg.marker_palette_rgb.iter().map(|c| hsv(*c).0).collect();
         Self {
             cfg,
@@ -811,14 +804,6 @@ impl Tracker {
                 ..Detection::missed()
             },
         }
-    }
-}
-
-fn finite_or(x: f64, default: f64) -> f64 {
-    if x.is_finite() {
-        x
-    } else {
-        default
     }
 }
 

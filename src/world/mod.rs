@@ -48,18 +48,19 @@
 
 mod obstacles;
 
-pub use obstacles::{ObstaclePath, PathError};
+pub use obstacles::ObstaclePath;
 
 use nalgebra::Vector3;
 use rapier3d::parry::query;
 use rapier3d::parry::shape::Shape;
 use rapier3d::prelude::{
-    ColliderBuilder, ColliderHandle, LockedAxes, MassProperties, PhysicsWorld, Pose,
-    RigidBodyBuilder, RigidBodyHandle, Vector as GVec,
+    CCDSolver, ColliderBuilder, ColliderHandle, CollisionPipeline, LockedAxes, MassProperties,
+    PhysicsPipeline, PhysicsWorld, Pose, RigidBodyBuilder, RigidBodyHandle, Vector as GVec,
 };
 
 use crate::hydro::Hydro;
-use crate::scenario::{ObstacleShape, PoolBounds, Scenario};
+use crate::model::{Model, ObstacleGeometry};
+use crate::scenario::PoolBounds;
 
 /// Half thickness of the pool's floor and wall cuboids, m.
 pub const WALL_HALF_THICKNESS_M: f64 = 0.25;
@@ -72,8 +73,6 @@ pub const TOUCH_TOLERANCE_M: f64 = 1e-6;
 /// Names of the pool's walls, by the wall index used in [`PairSample::b`] for
 /// [`PairKind::RobotWall`].
 pub const WALL_NAMES: [&str; 5] = ["floor", "west", "east", "south", "north"];
-/// Default cylinder height of an obstacle, m.
-const DEFAULT_CYLINDER_HEIGHT_M: f64 = 0.3;
 
 /// nalgebra f64 → glam f32 (rapier's math). The only place that converts this way.
 pub fn to_glam(v: &Vector3<f64>) -> GVec {
@@ -83,44 +82,6 @@ pub fn to_glam(v: &Vector3<f64>) -> GVec {
 /// glam f32 (rapier's math) → nalgebra f64. The only place that converts this way.
 pub fn from_glam(v: GVec) -> Vector3<f64> {
     Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
-}
-
-/// Why a world cannot be built from a scenario.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum WorldError {
-    /// The physics step is not a positive finite number.
-    #[error("physics_dt_s must be > 0 and finite, got {0}")]
-    PhysicsDt(f64),
-    /// A robot's plant parameters cannot be simulated.
-    #[error("robots[{robot}].plant: {message}")]
-    Plant {
-        /// Robot index.
-        robot: usize,
-        /// What is wrong.
-        message: String,
-    },
-    /// A robot starts outside the pool's water volume.
-    #[error("robots[{robot}].start_m {start_m:?} is outside the pool (0..{length_m}, 0..{width_m}, -{depth_m}..)")]
-    OutsidePool {
-        /// Robot index.
-        robot: usize,
-        /// Its start, m.
-        start_m: [f64; 3],
-        /// Pool length, m.
-        length_m: f64,
-        /// Pool width, m.
-        width_m: f64,
-        /// Pool depth, m.
-        depth_m: f64,
-    },
-    /// An obstacle cannot be built.
-    #[error("obstacles[{obstacle}]: {message}")]
-    Obstacle {
-        /// Obstacle index.
-        obstacle: usize,
-        /// What is wrong.
-        message: String,
-    },
 }
 
 /// Kinematic state of a body in the world frame.
@@ -207,7 +168,6 @@ struct Wall {
 pub struct World {
     phys: PhysicsWorld,
     dt_s: f64,
-    steps: u64,
     robots: Vec<RobotBody>,
     obstacles: Vec<ObstacleBody>,
     walls: Vec<Wall>,
@@ -215,59 +175,47 @@ pub struct World {
     query_fallbacks: u64,
 }
 
+impl Clone for World {
+    /// A copy that steps exactly as the original: every set of bodies, colliders, contacts and
+    /// islands, and the broad phase, is copied; the pipelines hold only per-step workspace.
+    fn clone(&self) -> Self {
+        let p = &self.phys;
+        let phys = PhysicsWorld {
+            gravity: p.gravity,
+            integration_parameters: p.integration_parameters,
+            physics_pipeline: PhysicsPipeline::new(),
+            collision_pipeline: CollisionPipeline::new(),
+            islands: p.islands.clone(),
+            broad_phase: p.broad_phase.clone(),
+            narrow_phase: p.narrow_phase.clone(),
+            bodies: p.bodies.clone(),
+            colliders: p.colliders.clone(),
+            impulse_joints: p.impulse_joints.clone(),
+            multibody_joints: p.multibody_joints.clone(),
+            soft_bodies: p.soft_bodies.clone(),
+            ccd_solver: CCDSolver::new(),
+        };
+        Self {
+            phys,
+            dt_s: self.dt_s,
+            robots: self.robots.clone(),
+            obstacles: self.obstacles.clone(),
+            walls: self.walls.clone(),
+            samples: self.samples.clone(),
+            query_fallbacks: self.query_fallbacks,
+        }
+    }
+}
+
 impl std::fmt::Debug for World {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("World")
             .field("dt_s", &self.dt_s)
-            .field("steps", &self.steps)
             .field("robots", &self.robots.len())
             .field("obstacles", &self.obstacles.len())
             .field("walls", &self.walls.len())
             .finish()
     }
-}
-
-fn check_plant(i: usize, r: &crate::scenario::RobotConfig) -> Result<(), WorldError> {
-    let p = &r.plant;
-    let err = |message: String| WorldError::Plant { robot: i, message };
-    let pos = |v: f64| v.is_finite() && v > 0.0;
-    let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-    if !pos(p.mass_kg) {
-        return Err(err(format!("mass_kg must be > 0, got {}", p.mass_kg)));
-    }
-    if !p.added_mass_kg.iter().all(|&v| nonneg(v)) {
-        return Err(err("added_mass_kg must be ≥ 0".into()));
-    }
-    if (p.added_mass_kg[0] - p.added_mass_kg[1]).abs() > 1e-9 {
-        return Err(err(format!(
-            "added_mass_kg x and y must be equal (axisymmetric shell), got {} and {}",
-            p.added_mass_kg[0], p.added_mass_kg[1]
-        )));
-    }
-    if !pos(p.yaw_inertia_kgm2) {
-        return Err(err("yaw_inertia_kgm2 must be > 0".into()));
-    }
-    let mut damping = p
-        .linear_damping_nspm
-        .into_iter()
-        .chain(p.quadratic_damping_ns2pm2)
-        .chain([p.yaw_linear_damping_nms, p.yaw_quadratic_damping_nms2]);
-    if !damping.all(nonneg) {
-        return Err(err("damping coefficients must be ≥ 0".into()));
-    }
-    if !p.buoyancy_offset_n.is_finite() {
-        return Err(err("buoyancy_offset_n must be finite".into()));
-    }
-    if !pos(p.collision_radius_m) {
-        return Err(err("collision_radius_m must be > 0".into()));
-    }
-    if !r.start_m.iter().all(|v| v.is_finite()) || !r.yaw_rad.is_finite() {
-        return Err(WorldError::Plant {
-            robot: i,
-            message: "start_m and yaw_rad must be finite".into(),
-        });
-    }
-    Ok(())
 }
 
 /// Yaw of a rotation about +z (the x axis's heading).
@@ -297,45 +245,25 @@ fn measure(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape) -> Option<(f64,
 }
 
 impl World {
-    /// Build the world of `scenario`: pool, robots at their starts, obstacles at their path starts.
-    pub fn new(scenario: &Scenario) -> Result<World, WorldError> {
-        let dt_s = scenario.physics_dt_s;
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(WorldError::PhysicsDt(dt_s));
-        }
+    /// Build the world of `model`: pool, robots at their starts, obstacles at their path starts.
+    pub fn new(model: &Model) -> World {
+        let dt_s = model.physics_dt_s();
         let mut phys = PhysicsWorld::new();
         phys.gravity = GVec::ZERO;
         phys.integration_parameters.dt = dt_s as f32;
 
-        let bounds = scenario.pool.bounds();
-        let mut walls = Vec::new();
-        if let Some(b) = bounds {
-            walls = Self::build_pool(&mut phys, &b);
-        }
+        let walls = match model.pool() {
+            Some(b) => Self::build_pool(&mut phys, &b),
+            None => Vec::new(),
+        };
 
-        let mut robots = Vec::with_capacity(scenario.robots.len());
-        for (i, r) in scenario.robots.iter().enumerate() {
-            check_plant(i, r)?;
-            if let Some(b) = bounds {
-                let [x, y, z] = r.start_m;
-                if !(0.0..=b.length_m).contains(&x)
-                    || !(0.0..=b.width_m).contains(&y)
-                    || z < -b.depth_m
-                {
-                    return Err(WorldError::OutsidePool {
-                        robot: i,
-                        start_m: r.start_m,
-                        length_m: b.length_m,
-                        width_m: b.width_m,
-                        depth_m: b.depth_m,
-                    });
-                }
-            }
+        let mut robots = Vec::with_capacity(model.robots().len());
+        for r in model.robots() {
             let hydro = Hydro::from_plant(&r.plant);
             let m_xy = hydro.effective_mass_kg[0];
             let iz = r.plant.yaw_inertia_kgm2 as f32;
             let body = RigidBodyBuilder::dynamic()
-                .translation(to_glam(&Vector3::from(r.start_m)))
+                .translation(to_glam(&r.start_m))
                 .rotation(GVec::new(0.0, 0.0, r.yaw_rad as f32))
                 .locked_axes(LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y)
                 .additional_mass_properties(MassProperties::new(
@@ -359,26 +287,14 @@ impl World {
             });
         }
 
-        let mut obstacles = Vec::with_capacity(scenario.obstacles.len());
-        for (j, o) in scenario.obstacles.iter().enumerate() {
-            let err = |message: String| WorldError::Obstacle {
-                obstacle: j,
-                message,
-            };
-            if !(o.radius_m.is_finite() && o.radius_m > 0.0) {
-                return Err(err(format!("radius_m must be > 0, got {}", o.radius_m)));
-            }
-            let path = ObstaclePath::new(&o.path, scenario.seed, j)
-                .map_err(|e| err(format!("path: {e}")))?;
-            let collider = match o.shape {
-                ObstacleShape::Ball => ColliderBuilder::ball(o.radius_m as f32),
-                ObstacleShape::Cylinder => {
-                    let h = o.height_m.unwrap_or(DEFAULT_CYLINDER_HEIGHT_M);
-                    if !(h.is_finite() && h > 0.0) {
-                        return Err(err(format!("height_m must be > 0, got {h}")));
-                    }
+        let mut obstacles = Vec::with_capacity(model.obstacles().len());
+        for (j, o) in model.obstacles().iter().enumerate() {
+            let path = ObstaclePath::new(&o.path, model.seed(), j);
+            let collider = match o.geometry {
+                ObstacleGeometry::Ball { radius_m } => ColliderBuilder::ball(radius_m as f32),
+                ObstacleGeometry::Cylinder { radius_m, height_m } => {
                     // parry's cylinder axis is +y; turn it to +z.
-                    ColliderBuilder::cylinder(0.5 * h as f32, o.radius_m as f32)
+                    ColliderBuilder::cylinder(0.5 * height_m as f32, radius_m as f32)
                         .rotation(GVec::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
                 }
             }
@@ -399,7 +315,6 @@ impl World {
         let mut world = World {
             phys,
             dt_s,
-            steps: 0,
             robots,
             obstacles,
             walls,
@@ -410,7 +325,7 @@ impl World {
         // the first samples valid before any step.
         world.phys.detect_collisions(&(), &());
         world.measure_pairs();
-        Ok(world)
+        world
     }
 
     fn build_pool(phys: &mut PhysicsWorld, b: &PoolBounds) -> Vec<Wall> {
@@ -468,19 +383,9 @@ impl World {
             .collect()
     }
 
-    /// Simulated time, s.
-    pub fn time_s(&self) -> f64 {
-        self.steps as f64 * self.dt_s
-    }
-
     /// Physics step, s.
     pub fn dt_s(&self) -> f64 {
         self.dt_s
-    }
-
-    /// Physics steps taken.
-    pub fn step_count(&self) -> u64 {
-        self.steps
     }
 
     /// Number of robots.
@@ -520,6 +425,20 @@ impl World {
         }
     }
 
+    /// Every robot's state, in scenario order.
+    pub fn robot_states(&self) -> Vec<BodyState> {
+        (0..self.robots.len())
+            .map(|i| self.robot_state(i))
+            .collect()
+    }
+
+    /// Every obstacle's state, in scenario order.
+    pub fn obstacle_states(&self) -> Vec<BodyState> {
+        (0..self.obstacles.len())
+            .map(|j| self.obstacle_state(j))
+            .collect()
+    }
+
     /// State of obstacle `j` from its path, exact in f64 ([`BodyState::ZERO`] if out of range).
     pub fn obstacle_state(&self, j: usize) -> BodyState {
         let Some(o) = self.obstacles.get(j) else {
@@ -547,6 +466,20 @@ impl World {
         {
             rb.set_linvel(to_glam(velocity_mps), true);
             rb.set_angvel(GVec::new(0.0, 0.0, yaw_rate_radps as f32), true);
+        }
+    }
+
+    /// Put robot `i` at `position_m` (initial conditions, tests) and measure every pair there.
+    /// Ignored if out of range.
+    pub fn set_robot_position(&mut self, i: usize, position_m: &Vector3<f64>) {
+        if let Some(rb) = self
+            .robots
+            .get(i)
+            .and_then(|r| self.phys.bodies.get_mut(r.body))
+        {
+            rb.set_translation(to_glam(position_m), true);
+            self.phys.detect_collisions(&(), &());
+            self.measure_pairs();
         }
     }
 
@@ -628,7 +561,6 @@ impl World {
             }
         }
         self.phys.step();
-        self.steps += 1;
         self.measure_pairs();
         &self.samples
     }
@@ -729,15 +661,15 @@ impl World {
 mod tests {
     use super::*;
 
-    fn scenario(toml_text: &str) -> Scenario {
-        toml::from_str(toml_text).unwrap()
+    fn model(toml_text: &str) -> Model {
+        Model::from_toml(toml_text, "t.toml", &[]).unwrap()
     }
 
     #[test]
     fn free_body_velocity_update_is_exact() {
         // With no damping, rapier must give v + dt F / m exactly (to f32), which the implicit
         // damping relies on.
-        let s = scenario(
+        let s = model(
             r#"
             name = "t"
             duration_s = 1.0
@@ -747,7 +679,7 @@ mod tests {
             plant = { linear_damping_nspm = [0.0, 0.0, 0.0], quadratic_damping_ns2pm2 = [0.0, 0.0, 0.0], yaw_linear_damping_nms = 0.0, yaw_quadratic_damping_nms2 = 0.0, added_mass_kg = [3.5, 3.5, 1.5] }
             "#,
         );
-        let mut w = World::new(&s).unwrap();
+        let mut w = World::new(&s);
         for _ in 0..200 {
             w.step(&[(Vector3::new(1.0, -0.5, 0.8), 0.01)], &[]);
         }
@@ -771,7 +703,7 @@ mod tests {
 
     #[test]
     fn pair_indices_follow_the_documented_order() {
-        let s = scenario(
+        let s = model(
             r#"
             name = "t"
             duration_s = 1.0
@@ -790,7 +722,7 @@ mod tests {
             path = { start_m = [1.0, 1.8, -0.5], end_m = [2.0, 1.8, -0.5], speed_mps = 0.1 }
             "#,
         );
-        let w = World::new(&s).unwrap();
+        let w = World::new(&s);
         let samples = w.pair_samples();
         assert_eq!(samples.len(), 3 + 6 + 15);
         for a in 0..3 {
@@ -820,22 +752,5 @@ mod tests {
         let p = samples[w.robot_obstacle_index(0, 1).unwrap()];
         let d = (0.5f64 * 0.5 + 1.3 * 1.3).sqrt();
         assert!((p.surface_distance_m - (d - 0.25)).abs() < 1e-4, "{p:?}");
-    }
-
-    #[test]
-    fn unequal_xy_added_mass_is_rejected() {
-        let s = scenario(
-            r#"
-            name = "t"
-            duration_s = 1.0
-            [[robots]]
-            start_m = [0.5, 0.5, -0.5]
-            plant = { added_mass_kg = [3.5, 2.0, 3.5] }
-            "#,
-        );
-        assert!(matches!(
-            World::new(&s),
-            Err(WorldError::Plant { robot: 0, .. })
-        ));
     }
 }

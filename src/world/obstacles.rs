@@ -31,11 +31,6 @@ fn mix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Why a path cannot be built.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct PathError(pub String);
-
 /// The seeded speed wander: piecewise-linear speed between random targets.
 #[derive(Debug, Clone)]
 struct Wander {
@@ -99,72 +94,39 @@ pub struct ObstaclePath {
 }
 
 impl ObstaclePath {
-    /// The path `cfg` describes; `seed` is the scenario seed and `index` the obstacle's index.
-    pub fn new(cfg: &PathConfig, seed: u64, index: usize) -> Result<Self, PathError> {
-        let finite3 = |p: &[f64; 3]| p.iter().all(|v| v.is_finite());
+    /// The path `cfg` (validated) describes; `seed` is the scenario seed and `index` the
+    /// obstacle's index.
+    pub fn new(cfg: &PathConfig, seed: u64, index: usize) -> Self {
         let mut vertices = vec![Vector3::from(cfg.start_m)];
         match cfg.kind {
-            PathKind::Line => {
-                let end = cfg
-                    .end_m
-                    .ok_or_else(|| PathError("a `line` path needs `end_m`".into()))?;
-                vertices.push(Vector3::from(end));
-            }
-            PathKind::Waypoints => {
-                if cfg.points_m.is_empty() {
-                    return Err(PathError("a `waypoints` path needs `points_m`".into()));
-                }
-                vertices.extend(cfg.points_m.iter().map(|p| Vector3::from(*p)));
-            }
-        }
-        if !finite3(&cfg.start_m) || vertices.iter().any(|v| !v.iter().all(|x| x.is_finite())) {
-            return Err(PathError("path points must be finite".into()));
+            PathKind::Line => vertices.extend(cfg.end_m.map(Vector3::from)),
+            PathKind::Waypoints => vertices.extend(cfg.points_m.iter().map(|p| Vector3::from(*p))),
         }
         let jump_loop = cfg.at_end == PathEnd::Loop && cfg.kind == PathKind::Line;
         if cfg.at_end == PathEnd::Loop && cfg.kind == PathKind::Waypoints {
             vertices.push(vertices[0]);
         }
-        if !(cfg.speed_mps.is_finite() && cfg.speed_mps >= 0.0) {
-            return Err(PathError(format!(
-                "speed_mps must be ≥ 0, got {}",
-                cfg.speed_mps
-            )));
-        }
-        if !(cfg.start_delay_s.is_finite() && cfg.start_delay_s >= 0.0) {
-            return Err(PathError("start_delay_s must be ≥ 0".into()));
-        }
-        let wander = match cfg.speed_range_mps {
-            None => None,
-            Some([lo, hi]) => {
-                if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi) {
-                    return Err(PathError(format!(
-                        "speed_range_mps must be [min, max] with 0 ≤ min ≤ max, got [{lo}, {hi}]"
-                    )));
-                }
-                let period_s = cfg.speed_change_period_s.unwrap_or(DEFAULT_SPEED_PERIOD_S);
-                if !(period_s.is_finite() && period_s > 0.0) {
-                    return Err(PathError("speed_change_period_s must be > 0".into()));
-                }
-                let stream = mix(seed ^ SPEED_STREAM) ^ mix(index as u64);
-                let mut w = Wander {
-                    rng: ChaCha8Rng::seed_from_u64(stream),
-                    min_mps: lo,
-                    max_mps: hi,
-                    period_s,
-                    seg_start_s: 0.0,
-                    from_mps: cfg.speed_mps.clamp(lo, hi),
-                    to_mps: 0.0,
-                };
-                w.to_mps = w.draw();
-                Some(w)
-            }
-        };
+        let wander = cfg.speed_range_mps.map(|[lo, hi]| {
+            let stream = mix(seed ^ SPEED_STREAM) ^ mix(index as u64);
+            let mut w = Wander {
+                rng: ChaCha8Rng::seed_from_u64(stream),
+                min_mps: lo,
+                max_mps: hi,
+                period_s: cfg.speed_change_period_s.unwrap_or(DEFAULT_SPEED_PERIOD_S),
+                seg_start_s: 0.0,
+                // The wander starts from the nominal speed, brought into its range.
+                from_mps: cfg.speed_mps.clamp(lo, hi),
+                to_mps: 0.0,
+            };
+            w.to_mps = w.draw();
+            w
+        });
         let mut cumulative_m = vec![0.0];
         for pair in vertices.windows(2) {
             let last = cumulative_m.last().copied().unwrap_or(0.0);
             cumulative_m.push(last + (pair[1] - pair[0]).norm());
         }
-        Ok(Self {
+        Self {
             vertices,
             cumulative_m,
             at_end: cfg.at_end,
@@ -174,7 +136,7 @@ impl ObstaclePath {
             start_delay_s: cfg.start_delay_s,
             time_s: 0.0,
             travelled_m: 0.0,
-        })
+        }
     }
 
     /// Total path length, m (a closed `waypoints` loop includes the leg back to the start).
@@ -331,7 +293,7 @@ mod tests {
         cfg.kind = PathKind::Waypoints;
         cfg.end_m = None;
         cfg.points_m = vec![[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]];
-        let mut p = ObstaclePath::new(&cfg, 1, 0).unwrap();
+        let mut p = ObstaclePath::new(&cfg, 1, 0);
         assert!((p.length_m() - (2.0 + 2f64.sqrt())).abs() < 1e-12);
         let mut last = p.position_m();
         for _ in 0..10_000 {
@@ -344,7 +306,7 @@ mod tests {
 
     #[test]
     fn line_loop_jumps_back() {
-        let mut p = ObstaclePath::new(&line(PathEnd::Loop), 1, 0).unwrap();
+        let mut p = ObstaclePath::new(&line(PathEnd::Loop), 1, 0);
         let mut jumps = 0;
         for _ in 0..2500 {
             if p.advance(0.01) {
@@ -357,18 +319,11 @@ mod tests {
 
     #[test]
     fn bounce_velocity_reverses() {
-        let mut p = ObstaclePath::new(&line(PathEnd::Bounce), 1, 0).unwrap();
+        let mut p = ObstaclePath::new(&line(PathEnd::Bounce), 1, 0);
         for _ in 0..1500 {
             p.advance(0.01);
         }
         assert!((p.position_m().x - 0.5).abs() < 1e-9);
         assert!((p.velocity_mps().x + 0.1).abs() < 1e-12);
-    }
-
-    #[test]
-    fn missing_end_is_an_error() {
-        let mut cfg = line(PathEnd::Stop);
-        cfg.end_m = None;
-        assert!(ObstaclePath::new(&cfg, 0, 0).is_err());
     }
 }

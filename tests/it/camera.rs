@@ -3,9 +3,10 @@
 
 use std::path::PathBuf;
 
-use shoal::scenario::{load_scenario, Override, Scenario};
-use shoal::sensing::{ObservationStatus, Sensing};
-use shoal::sim::{CapturedFrame, Simulation};
+use shoal::frames::{label_bodies, LabelBody};
+use shoal::scenario::{Override, SensingMode};
+use shoal::sensing::{CameraSensing, ObservationStatus};
+use shoal::{CameraModel, Model, Simulation};
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -19,23 +20,39 @@ fn set(path: &str, value: &str) -> Override {
 }
 
 /// fig17 (the paper's two-robot pool run) with these overrides.
-fn fig17(overrides: &[Override]) -> Scenario {
-    load_scenario(
+fn fig17(overrides: &[Override]) -> Model {
+    Model::load_with(
         &root().join("scenarios/paper/fig17_pool_formation.toml"),
         overrides,
     )
     .unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Every frame of `scenario`'s camera until `until_s`, with ground truth.
-fn frames_of(scenario: &Scenario, until_s: f64) -> Vec<CapturedFrame> {
-    let mut sim = Simulation::new(scenario).unwrap_or_else(|e| panic!("{e}"));
-    sim.record_frames(1).unwrap_or_else(|e| panic!("{e}"));
+/// A camera frame with the bodies it shows.
+struct CapturedFrame {
+    index: u64,
+    t_s: f64,
+    image: image::RgbImage,
+    camera: CameraModel,
+    bodies: Vec<LabelBody>,
+}
+
+/// Every frame of `model`'s camera until `until_s`, with ground truth.
+fn frames_of(model: &Model, until_s: f64) -> Vec<CapturedFrame> {
+    let mut sim = Simulation::new(model).unwrap_or_else(|e| panic!("{e}"));
+    sim.film(1).unwrap_or_else(|e| panic!("{e}"));
     let mut frames = Vec::new();
     while !sim.finished() && sim.time_s() < until_s {
-        sim.step();
-        assert_eq!(sim.fault(), None);
-        frames.extend(sim.take_frames());
+        sim.step().unwrap_or_else(|e| panic!("{e}"));
+        for f in sim.frames() {
+            frames.push(CapturedFrame {
+                index: f.index,
+                t_s: f.t_s,
+                image: f.image.as_deref().cloned().expect("a filmed frame"),
+                camera: f.camera,
+                bodies: label_bodies(model, &f.robots, &f.obstacles),
+            });
+        }
     }
     frames
 }
@@ -51,23 +68,17 @@ struct Score {
     per_body: Vec<[u64; 4]>,
 }
 
-/// Runs a fresh camera-mode `Sensing` over `frames` and scores it against their ground truth.
-fn track(scenario: &Scenario, frames: &[CapturedFrame]) -> Score {
-    let mut sensing = Sensing::new(scenario);
+/// Runs a fresh camera loop over `frames` and scores it against their ground truth.
+fn track(model: &Model, frames: &[CapturedFrame]) -> Score {
+    let mut sensing = CameraSensing::new(model);
+    let robots = model.robots().len();
     let mut score = Score {
-        per_body: vec![[0; 4]; scenario.robots.len() + scenario.obstacles.len()],
+        per_body: vec![[0; 4]; robots + model.obstacles().len()],
         ..Score::default()
     };
     for f in frames {
-        let z: Vec<f64> = f.bodies[..scenario.robots.len()]
-            .iter()
-            .map(|b| b.position_m.z)
-            .collect();
-        let nominal = shoal::sensing::CameraModel::nominal(
-            &scenario.sensing.camera,
-            scenario.pool.bounds().as_ref(),
-        );
-        let report = sensing.observe_frame(f.t_s, &f.image, &nominal, &z).clone();
+        let z: Vec<f64> = f.bodies[..robots].iter().map(|b| b.position_m.z).collect();
+        let report = sensing.observe_frame(f.t_s, &f.image, model.camera(), &z);
         for (k, obs) in report.robots.iter().chain(&report.obstacles).enumerate() {
             score.sightings += 1;
             let slot = match obs.status {
@@ -120,9 +131,10 @@ fn track(scenario: &Scenario, frames: &[CapturedFrame]) -> Score {
 }
 
 /// [`track`] with `scenario` switched to camera mode; with its recall and RMSE, m.
-fn track_in_camera_mode(scenario: &Scenario, frames: &[CapturedFrame]) -> (Score, f64, f64) {
-    let mut tracked = scenario.clone();
-    tracked.sensing.mode = shoal::scenario::SensingMode::Camera;
+fn track_in_camera_mode(model: &Model, frames: &[CapturedFrame]) -> (Score, f64, f64) {
+    let tracked = model
+        .edited(|s| s.sensing.mode = SensingMode::Camera)
+        .unwrap();
     let s = track(&tracked, frames);
     let recall = s.accepted as f64 / s.sightings as f64;
     let rmse_m = (s.sq_err_m2 / s.accepted.max(1) as f64).sqrt();

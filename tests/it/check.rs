@@ -8,7 +8,7 @@ use quick_xml::events::Event;
 use quick_xml::Reader;
 use shoal::check::assertions::Outcome;
 use shoal::check::{self, CheckOptions};
-use shoal::scenario::load_scenario_str;
+use shoal::Model;
 
 use crate::shoal;
 
@@ -248,22 +248,22 @@ fn must_fail_scenario_fails_naming_the_pair_in_table_junit_and_repro() {
 
 #[test]
 fn a_contact_of_one_physics_step_between_control_steps_is_caught() {
-    let scenario = load_scenario_str(GRAZE, "graze.toml", &[]).unwrap();
-    let period_s = scenario.control_period_s;
+    let scenario = Model::from_toml(GRAZE, "graze.toml", &[]).unwrap();
+    let period_s = scenario.control_period_s();
 
     // The library: the pair touches in exactly one physics step, off the control grid, and at
     // every control step the bodies are well apart (control-rate sampling would miss it).
     let dir = tempfile::tempdir().unwrap();
-    let summary =
-        shoal::run::run_scenario(&scenario, &dir.path().join("run"), Default::default()).unwrap();
+    let summary = shoal::run_model(&scenario, &dir.path().join("run"), Default::default()).unwrap();
     let p = &summary.pairs[0];
     assert_eq!((p.contacts, p.contact_steps), (1, 1), "{p:?}");
     let t = p.first_contact_s.unwrap();
     let phase = (t / period_s).fract();
     assert!(phase > 0.05 && phase < 0.95, "contact at {t} s");
-    let mut sim = shoal::sim::Simulation::new(&scenario).unwrap();
+    let mut sim = shoal::Simulation::new(&scenario).unwrap();
     while !sim.finished() {
-        let r = sim.step();
+        sim.step().unwrap();
+        let r = sim.last_step().unwrap();
         let d = (r.robots[0].position_m - r.obstacles[0].position_m).norm();
         assert!(d > 0.3, "{d} m apart at {} s", r.t_s);
     }
@@ -403,7 +403,8 @@ fn every_shipped_scenario_meets_its_limits() {
     let files = check::scenario_files(&[repo("scenarios")]).unwrap();
     assert_eq!(files.len(), 9);
     for f in &files {
-        let s = shoal::scenario::load_scenario(f, &[]).unwrap();
+        let m = shoal::Model::load(f, &[]).unwrap();
+        let s = m.scenario();
         assert!(s.assert.max_tracking_rmse_m.is_some(), "{}", f.display());
         assert!(s.assert.collision_free, "{}", f.display());
         assert!(

@@ -169,12 +169,11 @@ fn summary_has_the_documented_fields() {
 
 #[test]
 fn an_interrupted_run_leaves_a_readable_partial_summary_and_trajectory() {
-    let scenario =
-        shoal::scenario::load_scenario(&repo("scenarios/crossing_obstacle.toml"), &[]).unwrap();
+    let scenario = shoal::Model::load(repo("scenarios/crossing_obstacle.toml"), &[]).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let flag = Arc::new(AtomicBool::new(false));
     let setter = Arc::clone(&flag);
-    let summary = shoal::run::run_scenario(
+    let summary = shoal::run_model(
         &scenario,
         tmp.path(),
         shoal::run::RunOptions {

@@ -20,6 +20,7 @@ pub fn run_ok(cmd: &mut Command) -> Output {
     out
 }
 
+mod api;
 mod camera;
 mod check;
 mod cli;

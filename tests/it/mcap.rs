@@ -4,8 +4,6 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use shoal::scenario::{load_scenario, Override};
-
 /// A minimal little-endian plain-CDR reader (alignment from the end of the 4-byte header).
 struct Cdr<'a> {
     b: &'a [u8],
@@ -102,14 +100,14 @@ fn close(a: f64, b: f64, what: &str) {
 
 #[test]
 fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
-    let scenario = load_scenario(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/crossing_obstacle.toml"),
-        &[Override::new("duration_s", "3").unwrap()],
+    let scenario = shoal::Model::load(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/crossing_obstacle.toml"),
+        &[("duration_s", "3")],
     )
     .unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let summary =
-        shoal::run::run_scenario(&scenario, tmp.path(), shoal::run::RunOptions::default()).unwrap();
+        shoal::run_model(&scenario, tmp.path(), shoal::run::RunOptions::default()).unwrap();
     assert!(summary.complete);
 
     // A fake camera dataset of two frames (the bytes need not be a real PNG here).
@@ -118,16 +116,27 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
     std::fs::create_dir_all(frames.join("gt")).unwrap();
     for (i, t) in [(0, 0.5), (1, 1.5)] {
         std::fs::write(frames.join(format!("images/{i:06}.png")), b"\x89PNGfake").unwrap();
-        let gt = serde_json::json!({
-            "frame": i, "t_s": t, "image": format!("images/{i:06}.png"),
-            "camera": {"width_px": 64, "height_px": 48,
-                       "intrinsics": [[50.0, 0.0, 32.0], [0.0, 50.0, 24.0], [0.0, 0.0, 1.0]]},
-        });
-        std::fs::write(frames.join(format!("gt/{i:06}.json")), gt.to_string()).unwrap();
+        let gt = shoal::frames::FrameGroundTruth {
+            frame: i,
+            t_s: t,
+            image: format!("images/{i:06}.png"),
+            camera: shoal::frames::FrameCamera {
+                width_px: 64,
+                height_px: 48,
+                intrinsics: [[50.0, 0.0, 32.0], [0.0, 50.0, 24.0], [0.0, 0.0, 1.0]],
+                world_from_camera: [[0.0; 4]; 4],
+                pixel_from_world: [[0.0; 4]; 3],
+                distortion_k: [0.0; 2],
+            },
+            bodies: Vec::new(),
+            labels: Vec::new(),
+        };
+        let text = serde_json::to_string(&gt).unwrap();
+        std::fs::write(frames.join(format!("gt/{i:06}.json")), text).unwrap();
     }
 
     // A fake tracker.csv: one accepted fix and one miss of the first robot.
-    let robot_id = scenario.robot_id(0);
+    let robot_id = scenario.robots()[0].id.clone();
     std::fs::write(
         tmp.path().join("tracker.csv"),
         format!(

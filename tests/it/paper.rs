@@ -2,22 +2,21 @@
 
 use std::path::Path;
 
-use shoal::run::{run_scenario, RunOptions, RunSummary};
-use shoal::scenario::{load_scenario, Scenario};
+use shoal::{run_model, Model, RunOptions, Summary as RunSummary};
 
-fn load(file: &str) -> Scenario {
-    load_scenario(&Path::new(env!("CARGO_MANIFEST_DIR")).join(file), &[]).unwrap()
+fn load(file: &str) -> Model {
+    Model::load(Path::new(env!("CARGO_MANIFEST_DIR")).join(file), &[]).unwrap()
 }
 
-fn run(s: &Scenario) -> RunSummary {
+fn run(s: &Model) -> RunSummary {
     let tmp = tempfile::tempdir().unwrap();
-    let summary = run_scenario(s, tmp.path(), RunOptions::default()).unwrap();
-    assert!(summary.complete, "{} did not complete", s.name);
+    let summary = run_model(s, tmp.path(), RunOptions::default()).unwrap();
+    assert!(summary.complete, "{} did not complete", s.name());
     summary
 }
 
-fn variant(s: &Scenario, name: &str) -> Scenario {
-    let v = s.variants.iter().find(|v| v.name == name).unwrap();
+fn variant(s: &Model, name: &str) -> Model {
+    let v = s.variants().iter().find(|v| v.name == name).unwrap();
     s.variant(v).unwrap()
 }
 
@@ -103,22 +102,20 @@ fn pool_runs_keep_every_robot_obstacle_distance_above_045() {
 
 #[test]
 fn fig17_closes_the_loop_through_the_camera_tracker_and_filter() {
-    use shoal::scenario::Override;
     let file =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper/fig17_pool_formation.toml");
-    let set = |p: &str, v: &str| Override::new(p, v).unwrap();
-    let s = load_scenario(
-        &file,
+    let s = Model::load(
+        file,
         &[
-            set("sensing.mode", "camera"),
-            set("sensing.camera.renderer", "\"wgpu\""),
-            set("sensing.camera.width_px", "512"),
-            set("sensing.camera.height_px", "512"),
+            ("sensing.mode", "camera"),
+            ("sensing.camera.renderer", "\"wgpu\""),
+            ("sensing.camera.width_px", "512"),
+            ("sensing.camera.height_px", "512"),
         ],
     )
     .unwrap();
     let tmp = tempfile::tempdir().unwrap();
-    let summary = run_scenario(&s, tmp.path(), RunOptions::default()).unwrap();
+    let summary = run_model(&s, tmp.path(), RunOptions::default()).unwrap();
     assert!(summary.complete);
     assert_eq!(summary.contacts, 0);
     assert_obstacles_kept_beyond(&summary, 0.45, "fig17 with the camera");

@@ -5,20 +5,21 @@ use nalgebra::Vector3;
 use shoal::actuation::Actuator;
 use shoal::control::Command;
 use shoal::hydro::{stopping_distance_m, terminal_speed_mps};
-use shoal::scenario::{ActuationConfig, ActuationKind, Scenario};
+use shoal::scenario::{ActuationConfig, ActuationKind};
 use shoal::world::{PairKind, World};
+use shoal::Model;
 
 /// Default plant: m + m_a = 10 kg, D_l = 2 / 2 / 3, D_nl = 18 / 18 / 30.
 const M: f64 = 10.0;
 const B_XY: f64 = 2.0;
 const C_XY: f64 = 18.0;
 
-fn scenario(text: &str) -> Scenario {
-    toml::from_str(text).expect("scenario parses")
+fn scenario(text: &str) -> Model {
+    Model::from_toml(text, "physics.toml", &[]).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// One robot in open water at `start`, yaw `yaw`, physics step `dt`.
-fn open_robot(dt: f64, yaw: f64) -> Scenario {
+fn open_robot(dt: f64, yaw: f64) -> Model {
     scenario(&format!(
         r#"
         name = "physics"
@@ -34,7 +35,7 @@ fn open_robot(dt: f64, yaw: f64) -> Scenario {
 
 /// Coast from `v0` along world `dir` until v < 1e-4 m/s; total distance including the linear tail.
 fn coast_distance(dt: f64, v0: f64, yaw: f64, dir: Vector3<f64>) -> f64 {
-    let mut w = World::new(&open_robot(dt, yaw)).unwrap();
+    let mut w = World::new(&open_robot(dt, yaw));
     let start = w.robot_state(0).position_m;
     w.set_robot_velocity(0, &(dir * v0), 0.0);
     let mut steps = 0;
@@ -69,7 +70,7 @@ fn coasting_stops_at_the_closed_form_distance() {
 #[test]
 fn terminal_velocity_under_constant_thrust() {
     for f in [0.5, 1.5] {
-        let mut w = World::new(&open_robot(0.005, 0.3)).unwrap();
+        let mut w = World::new(&open_robot(0.005, 0.3));
         let force = Vector3::new(f * 0.3f64.cos(), f * 0.3f64.sin(), 0.0);
         for _ in 0..(40.0 / 0.005) as usize {
             w.step(&[(force, 0.0)], &[]);
@@ -80,7 +81,7 @@ fn terminal_velocity_under_constant_thrust() {
         assert!(rel < 0.005, "F {f}: {v} vs {exact} ({rel:.2e})");
     }
     // Vertical: D_l,z = 3, D_nl,z = 30 through the z effective-mass scaling.
-    let mut w = World::new(&open_robot(0.005, 0.0)).unwrap();
+    let mut w = World::new(&open_robot(0.005, 0.0));
     for _ in 0..(40.0 / 0.005) as usize {
         w.step(&[(Vector3::new(0.0, 0.0, -1.0), 0.0)], &[]);
     }
@@ -92,7 +93,7 @@ fn terminal_velocity_under_constant_thrust() {
 #[test]
 fn terminal_velocity_follows_the_water() {
     // At rest in a steady current and without thrust the robot drifts with the water.
-    let mut w = World::new(&open_robot(0.005, 0.0)).unwrap();
+    let mut w = World::new(&open_robot(0.005, 0.0));
     let current = Vector3::new(0.1, -0.05, 0.0);
     for _ in 0..(40.0 / 0.005) as usize {
         w.step(&[], &[current]);
@@ -115,9 +116,9 @@ fn neutral_buoyancy_holds_depth_for_a_minute() {
             start_m = [1.0, 0.5, -0.2]
             "#
         ));
-        let mut w = World::new(&s).unwrap();
+        let mut w = World::new(&s);
         let z0: Vec<f64> = (0..2).map(|i| w.robot_state(i).position_m.z).collect();
-        for _ in 0..(60.0 / w.dt_s()).round() as usize {
+        for _ in 0..(60.0f64 / w.dt_s()).round() as usize {
             w.step(&[], &[]);
         }
         for (i, z) in z0.iter().enumerate() {
@@ -136,7 +137,7 @@ fn neutral_buoyancy_holds_depth_for_a_minute() {
         plant = { buoyancy_offset_n = 0.5 }
         "#,
     );
-    let mut w = World::new(&s).unwrap();
+    let mut w = World::new(&s);
     for _ in 0..4000 {
         w.step(&[], &[]);
     }
@@ -159,12 +160,15 @@ fn obstacle_world(path: &str, seed: u64) -> World {
         path = {path}
         "#
     ));
-    World::new(&s).unwrap()
+    World::new(&s)
 }
 
-fn run_to(w: &mut World, t: f64) {
-    while w.time_s() < t - 1e-9 {
+/// Step `w` (which has taken `steps` steps so far) until `t` s, the way the simulation's
+/// clock counts time.
+fn run_to(w: &mut World, steps: &mut u64, t: f64) {
+    while (*steps as f64) * w.dt_s() < t - 1e-9 {
         w.step(&[], &[]);
+        *steps += 1;
     }
 }
 
@@ -174,10 +178,11 @@ fn obstacle_follows_its_line_then_stops() {
         "{ start_m = [0.0, 0.0, -0.5], end_m = [1.0, 0.0, -0.5], speed_mps = 0.1, start_delay_s = 2.0 }",
         1,
     );
-    run_to(&mut w, 1.0);
+    let mut steps = 0;
+    run_to(&mut w, &mut steps, 1.0);
     assert_eq!(w.obstacle_state(0).position_m, Vector3::new(0.0, 0.0, -0.5));
     assert_eq!(w.obstacle_state(0).velocity_mps, Vector3::zeros());
-    run_to(&mut w, 7.0);
+    run_to(&mut w, &mut steps, 7.0);
     let st = w.obstacle_state(0);
     assert!(
         (st.position_m - Vector3::new(0.5, 0.0, -0.5)).norm() < 1e-9,
@@ -189,7 +194,7 @@ fn obstacle_follows_its_line_then_stops() {
     let sample = w.pair_samples()[w.robot_obstacle_index(0, 0).unwrap()];
     assert_eq!(sample.kind, PairKind::RobotObstacle);
     assert!((sample.centre_distance_m - (robot - st.position_m).norm()).abs() < 1e-5);
-    run_to(&mut w, 15.0);
+    run_to(&mut w, &mut steps, 15.0);
     let st = w.obstacle_state(0);
     assert!((st.position_m - Vector3::new(1.0, 0.0, -0.5)).norm() < 1e-12);
     assert_eq!(st.velocity_mps, Vector3::zeros());
@@ -201,7 +206,8 @@ fn obstacle_bounces_back_along_its_line() {
         "{ start_m = [0.0, 0.0, -0.5], end_m = [0.0, 2.0, -0.5], speed_mps = 0.2, at_end = \"bounce\" }",
         1,
     );
-    run_to(&mut w, 13.0);
+    let mut steps = 0;
+    run_to(&mut w, &mut steps, 13.0);
     let st = w.obstacle_state(0);
     // 2.6 m travelled: 2 m out, 0.6 m back.
     assert!(
@@ -209,7 +215,7 @@ fn obstacle_bounces_back_along_its_line() {
         "{st:?}"
     );
     assert!((st.velocity_mps - Vector3::new(0.0, -0.2, 0.0)).norm() < 1e-12);
-    run_to(&mut w, 21.0);
+    run_to(&mut w, &mut steps, 21.0);
     let st = w.obstacle_state(0);
     assert!(
         (st.position_m - Vector3::new(0.0, 0.2, -0.5)).norm() < 1e-9,
@@ -359,7 +365,7 @@ fn robot_pushed_into_a_wall_touches_it_and_stays_in() {
         start_m = [0.4, 1.1, -0.5]
         "#,
     );
-    let mut w = World::new(&s).unwrap();
+    let mut w = World::new(&s);
     let west = w.robot_wall_index(0, 1).unwrap();
     assert!(!w.pair_samples()[west].touching);
     let mut touching_steps = 0;
@@ -399,7 +405,7 @@ fn robot_pushed_into_a_robot_registers_contact() {
         start_m = [0.6, 0.02, -0.5]
         "#,
     );
-    let mut w = World::new(&s).unwrap();
+    let mut w = World::new(&s);
     let mut first_touch = None;
     for k in 0..2000 {
         let samples = w.step(&[(Vector3::new(1.0, 0.0, 0.0), 0.0)], &[]);
@@ -431,7 +437,7 @@ fn obstacle_sweeps_a_robot_aside() {
         path = { start_m = [0.0, 0.0, -0.5], end_m = [3.0, 0.0, -0.5], speed_mps = 0.15 }
         "#,
     );
-    let mut w = World::new(&s).unwrap();
+    let mut w = World::new(&s);
     let mut touched = false;
     for _ in 0..2000 {
         touched |= w.step(&[], &[])[0].touching;
@@ -461,7 +467,7 @@ fn pair_distance_matches_sphere_sphere() {
         path = { start_m = [-0.5, 0.3, -0.1], end_m = [-0.5, 0.3, -0.1], speed_mps = 0.0 }
         "#,
     );
-    let mut w = World::new(&s).unwrap();
+    let mut w = World::new(&s);
     let samples: Vec<shoal::world::PairSample> = w.step(&[], &[]).to_vec();
     let (p0, p1, q) = (
         Vector3::<f64>::new(0.1, -0.2, -0.5),
@@ -476,7 +482,8 @@ fn pair_distance_matches_sphere_sphere() {
     let ro = samples[w.robot_obstacle_index(1, 0).unwrap()];
     let d = (q - p1).norm();
     assert!((ro.surface_distance_m - (d - 0.32)).abs() < 1e-5, "{ro:?}");
-    // Overlapping balls report touching and a negative (penetration) distance.
+    // Overlapping balls report touching and a negative (penetration) distance (a scenario
+    // cannot start them overlapping: the robot is put there).
     let s = scenario(
         r#"
         name = "overlap"
@@ -485,10 +492,11 @@ fn pair_distance_matches_sphere_sphere() {
         [[robots]]
         start_m = [0.0, 0.0, -0.5]
         [[robots]]
-        start_m = [0.25, 0.0, -0.5]
+        start_m = [1.0, 0.0, -0.5]
         "#,
     );
-    let w = World::new(&s).unwrap();
+    let mut w = World::new(&s);
+    w.set_robot_position(1, &Vector3::new(0.25, 0.0, -0.5));
     let p = w.pair_samples()[0];
     assert!(p.touching);
     assert!((p.surface_distance_m + 0.05).abs() < 1e-5, "{p:?}");
@@ -506,7 +514,7 @@ fn dt_error_table() {
             let got = coast_distance(dt, v0, 0.0, Vector3::x());
             row += &format!(" {got:.5} m ({:+.3} %) |", 100.0 * (got - exact) / exact);
         }
-        let mut w = World::new(&open_robot(dt, 0.0)).unwrap();
+        let mut w = World::new(&open_robot(dt, 0.0));
         for _ in 0..(40.0 / dt) as usize {
             w.step(&[(Vector3::new(1.0, 0.0, 0.0), 0.0)], &[]);
         }
@@ -536,7 +544,7 @@ fn step_cost_three_robots_one_obstacle() {
         path = { start_m = [3.0, 1.1, -0.5], end_m = [0.3, 1.1, -0.5], speed_mps = 0.1, at_end = "bounce" }
         "#,
     );
-    let mut w = World::new(&s).unwrap();
+    let mut w = World::new(&s);
     let wrenches = vec![(Vector3::new(0.3, 0.0, 0.0), 0.0); 3];
     let currents = vec![Vector3::new(0.01, 0.0, 0.0); 3];
     for _ in 0..1000 {

@@ -4,8 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use shoal::plot::plot_run;
-use shoal::run::{run_scenario, run_variants, RunOptions};
-use shoal::scenario::{load_scenario, Override};
+use shoal::{run_model, run_variants, Model, RunOptions};
 
 /// Fixed figure sizes (px) by file stem.
 fn expected_size(stem: &str) -> (u32, u32) {
@@ -17,10 +16,10 @@ fn expected_size(stem: &str) -> (u32, u32) {
 
 fn short_run(file: &str, seconds: &str) -> (tempfile::TempDir, Vec<PathBuf>) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
-    let s = load_scenario(&path, &[Override::new("duration_s", seconds).unwrap()]).unwrap();
+    let s = Model::load(&path, &[("duration_s", seconds)]).unwrap();
     let tmp = tempfile::tempdir().unwrap();
-    if s.variants.is_empty() {
-        run_scenario(&s, tmp.path(), RunOptions::default()).unwrap();
+    if s.variants().is_empty() {
+        run_model(&s, tmp.path(), RunOptions::default()).unwrap();
     } else {
         run_variants(&s, tmp.path(), |_| RunOptions::default()).unwrap();
     }

@@ -9,8 +9,14 @@ use rand_distr::{Distribution, StandardNormal};
 use shoal::scenario::{load_scenario_str, FilterConfig, Scenario};
 use shoal::sensing::synthetic::{draw_frame, SceneBody, SceneBodyKind, SceneStyle};
 use shoal::sensing::{
-    CameraModel, Estimates, FilterParams, ObservationStatus, Sensing, TrackFilter, UpdateOutcome,
+    CameraSensing, Estimates, FilterParams, ObservationStatus, Sensing, TrackFilter, UpdateOutcome,
 };
+use shoal::Model;
+
+/// `scenario`, compiled.
+fn compile(scenario: &Scenario) -> Model {
+    Model::from_scenario(scenario.clone(), "test.toml").unwrap_or_else(|e| panic!("{e}"))
+}
 use shoal::world::BodyState;
 
 // ---------------------------------------------------------------------------------------------
@@ -234,20 +240,25 @@ fn run_loop(
     duration_s: f64,
     style: &SceneStyle,
 ) -> LoopStats {
-    let cam = CameraModel::nominal(&scenario.sensing.camera, scenario.pool.bounds().as_ref());
-    let mut sensing = Sensing::new(scenario);
+    let model = compile(scenario);
+    let cam = *model.camera();
+    let mut sensing = CameraSensing::new(&model);
     let nr = scenario.robots.len();
     let mut st = LoopStats::default();
     let steps = (duration_s / scenario.control_period_s).round() as usize;
+    // Frames at whole multiples of the camera period, as the simulation's clock takes them.
+    let frame_period_s = 1.0 / scenario.sensing.camera.rate_hz;
+    let mut next_frame_s = 0.0;
     for k in 0..=steps {
         let t = k as f64 * scenario.control_period_s;
         let truth: Vec<BodyState> = movers.iter().map(|m| m.state(t)).collect();
-        if sensing.frame_due(t) {
+        if t + 1e-9 >= next_frame_s {
+            next_frame_s = ((t / frame_period_s + 1e-9).floor() + 1.0) * frame_period_s;
             let scene: Vec<SceneBody> = movers.iter().map(|m| m.scene(t)).collect();
             let img = draw_frame(&cam, &scene, style, k as u64);
             let z: Vec<f64> = truth[..nr].iter().map(|s| s.position_m.z).collect();
             let start = std::time::Instant::now();
-            let report = sensing.observe_frame(t, &img, &cam, &z).clone();
+            let report = sensing.observe_frame(t, &img, &cam, &z);
             st.tracker_s += start.elapsed().as_secs_f64();
             st.frames += 1;
             for (i, obs) in report.robots.iter().chain(&report.obstacles).enumerate() {
@@ -279,7 +290,7 @@ fn run_loop(
                 }
             }
         }
-        let est = sensing.sense_at(t, &truth[..nr], &truth[nr..]);
+        let est = sensing.estimates(t, &truth[..nr], &truth[nr..]);
         if std::env::var_os("SHOAL_SENSING_DEBUG").is_some() {
             for (i, r) in est.robots.iter().enumerate() {
                 eprintln!(
@@ -480,11 +491,11 @@ fn obstacle_truth(t: f64) -> BodyState {
 }
 
 fn run_noisy(scenario: &Scenario, steps: usize) -> Vec<(f64, Estimates)> {
-    let mut s = Sensing::new(scenario);
+    let mut s = Sensing::new(&compile(scenario));
     (0..steps)
         .map(|k| {
             let t = k as f64 * scenario.control_period_s;
-            (t, s.sense(&[robot_truth(t)], &[obstacle_truth(t)]))
+            (t, s.sense(t, &[robot_truth(t)], &[obstacle_truth(t)]))
         })
         .collect()
 }

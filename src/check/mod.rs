@@ -19,9 +19,11 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::model::Model;
 use crate::output;
-use crate::run::{run_scenario, RunOptions, RunSummary};
-use crate::scenario::{load_scenario, resolved_toml, AssertConfig, Override, Scenario};
+use crate::run::{run_model, RunOptions};
+use crate::scenario::{resolved_toml, AssertConfig, Override, Scenario};
+use crate::summary::Summary;
 use assertions::{evaluate, AssertionResult, Outcome, Worst};
 
 /// Why a check could not be carried out.
@@ -87,7 +89,7 @@ pub struct Case {
     /// Seed of the run.
     pub seed: u64,
     /// The scenario run: overrides, variant and seed applied.
-    pub scenario: Scenario,
+    pub model: Model,
     /// The limits that hold for it (per-variant overrides applied).
     pub limits: AssertConfig,
 }
@@ -103,7 +105,7 @@ impl Case {
 
     /// The scenario written to the repro: the one run, its limits resolved for its variant.
     pub fn resolved_scenario(&self) -> Scenario {
-        let mut s = self.scenario.clone();
+        let mut s = self.model.scenario().clone();
         s.assert = self.limits.clone();
         s
     }
@@ -115,7 +117,7 @@ pub struct CaseResult {
     /// The case.
     pub case: Case,
     /// Its run's summary (none if the run could not be carried out).
-    pub summary: Option<RunSummary>,
+    pub summary: Option<Summary>,
     /// Each assertion, in `[assert]` order.
     pub assertions: Vec<AssertionResult>,
     /// Why the run could not be carried out.
@@ -352,35 +354,35 @@ pub fn plan(files: &[PathBuf], options: &CheckOptions) -> Result<Vec<Case>, Chec
 }
 
 fn plan_file(file: &Path, options: &CheckOptions) -> Result<Vec<Case>, String> {
-    let base = load_scenario(file, &options.overrides).map_err(|e| e.to_string())?;
-    let seeds = options.seeds.clone().unwrap_or_else(|| vec![base.seed]);
+    let base = Model::load_with(file, &options.overrides).map_err(|e| e.to_string())?;
+    let seeds = options.seeds.clone().unwrap_or_else(|| vec![base.seed()]);
     let mut out = Vec::new();
     let mut problems = Vec::new();
     for &seed in &seeds {
-        let mut seeded = base.clone();
-        seeded.seed = seed;
-        if base.variants.is_empty() {
+        let seeded = base.with_seed(seed).map_err(|e| e.to_string())?;
+        let assert = &seeded.scenario().assert;
+        if base.variants().is_empty() {
             out.push(Case {
-                key: format!("{}-seed{seed}", base.name),
+                key: format!("{}-seed{seed}", base.name()),
                 file: file.to_path_buf(),
-                scenario_name: base.name.clone(),
+                scenario_name: base.name().to_string(),
                 variant: None,
                 seed,
-                limits: seeded.assert.resolve(None),
-                scenario: seeded,
+                limits: assert.resolve(None),
+                model: seeded,
             });
             continue;
         }
-        for v in &base.variants {
+        for v in base.variants() {
             match seeded.variant(v) {
-                Ok(s) => out.push(Case {
-                    key: format!("{}-seed{seed}", s.name),
+                Ok(m) => out.push(Case {
+                    key: format!("{}-seed{seed}", m.name()),
                     file: file.to_path_buf(),
-                    scenario_name: base.name.clone(),
+                    scenario_name: base.name().to_string(),
                     variant: Some(v.name.clone()),
                     seed,
-                    limits: s.assert.resolve(Some(&v.name)),
-                    scenario: s,
+                    limits: m.scenario().assert.resolve(Some(&v.name)),
+                    model: m,
                 }),
                 // The same problem for every seed: report it once.
                 Err(e) if seed == seeds[0] => {
@@ -411,14 +413,17 @@ fn temp_root() -> PathBuf {
 pub fn run_case(case: &Case, dir: &Path) -> CaseResult {
     let started = Instant::now();
     // A check judges a run; it keeps no camera frames (`outputs.frames_every`).
-    let mut scenario = case.scenario.clone();
-    scenario.outputs.frames_every = None;
-    let (summary, assertions, error) = match run_scenario(&scenario, dir, RunOptions::default()) {
+    let run = case
+        .model
+        .edited(|s| s.outputs.frames_every = None)
+        .map_err(|e| e.to_string())
+        .and_then(|m| run_model(&m, dir, RunOptions::default()).map_err(|e| e.to_string()));
+    let (summary, assertions, error) = match run {
         Ok(summary) => {
-            let a = evaluate(&case.limits, &summary, case.scenario.duration_s);
+            let a = evaluate(&case.limits, &summary, case.model.duration_s());
             (Some(summary), a, None)
         }
-        Err(e) => (None, Vec::new(), Some(e.to_string())),
+        Err(e) => (None, Vec::new(), Some(e)),
     };
     CaseResult {
         case: case.clone(),
@@ -568,7 +573,7 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
             b_position_m: w.b_position_m,
         });
         let png = dir.join("violation.png");
-        picture::draw_moment(&scenario, violation.t_s, highlight.as_ref(), &png)
+        picture::draw_moment(&r.case.model, violation.t_s, highlight.as_ref(), &png)
             .map_err(|e| write_err(&png)(e.to_string()))?;
         written.push(dir);
     }

@@ -1,0 +1,291 @@
+//! The stages of one control step, in order, each over `(&Model, &mut Data)`:
+//!
+//! ```text
+//! control   (estimates, reference horizons)     => commands            <- controller hook
+//! record    (world truth, references, commands) => step record, tracking metrics
+//! for each physics step in the control period:
+//!   currents  (t, robot states)                 => water velocity at each robot
+//!   actuate   (commands, yaw)                   => applied wrenches
+//!   physics   (wrenches, currents)              => world at t + dt, pair distances (parry)
+//!   measure   (world, pairs, wrenches)          => metrics
+//!   camera    (world truth, when a frame is due) => frame => tracker fixes => filters
+//! sense     (world truth)                       => estimates for the next step
+//! ```
+//!
+//! The reference horizons come from planning ([`Reference`]), sampled at the control step's
+//! time over each controller's own horizon.
+
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+
+use super::data::{Data, Driver, FrameRecord, Observation, StepRecord};
+use super::SimError;
+use crate::control::{sanitize, BodyEstimate, ControlOutput, ControlStatus};
+use crate::currents::WakeSource;
+use crate::metrics::PairKindLabel;
+use crate::model::Model;
+use crate::planning::Reference;
+use crate::sensing::{scene_bodies, Estimates, FrameSource};
+use crate::world::{BodyState, PairKind};
+
+/// What a step's camera stage may do: draw through `source`, keep every `film_every`-th frame.
+pub(super) struct Camera<'a> {
+    pub source: &'a mut FrameSource,
+    pub film_every: Option<u64>,
+}
+
+/// Obstacles and the other robots as robot `i`'s controller sees them.
+pub(super) fn neighbours_of(i: usize, estimates: &Estimates, model: &Model) -> Vec<BodyEstimate> {
+    let mut out: Vec<BodyEstimate> = estimates.obstacles.clone();
+    for (j, r) in estimates.robots.iter().enumerate() {
+        if j != i {
+            out.push(BodyEstimate {
+                position_m: r.position_m,
+                velocity_mps: r.velocity_mps,
+                avoidance_radius_m: model.robots()[j].plant.avoidance_radius_m,
+                is_robot: true,
+            });
+        }
+    }
+    out
+}
+
+/// What robot `i`'s controller sees now, its reference sampled over `horizon` steps.
+pub(super) fn observation(
+    model: &Model,
+    references: &[Reference],
+    data: &Data,
+    i: usize,
+    horizon: usize,
+) -> Observation {
+    let t_s = data.clock.time_s(model);
+    let period_s = model.control_period_s();
+    Observation {
+        t_s,
+        period_s,
+        robot: data.estimates.robots[i],
+        avoidance_radius_m: model.robots()[i].plant.avoidance_radius_m,
+        reference: references[i].horizon(t_s, period_s, horizon),
+        neighbours: neighbours_of(i, &data.estimates, model),
+        last_force_n: data.last_force_n[i],
+    }
+}
+
+/// One control period: every stage, in order.
+pub(super) fn control_step(
+    model: &Model,
+    references: &[Reference],
+    mut camera: Option<Camera<'_>>,
+    d: &mut Data,
+) -> Result<(), SimError> {
+    let t_s = d.clock.time_s(model);
+    let robots = d.world.robot_states();
+    let obstacles = d.world.obstacle_states();
+
+    // control: (estimates, reference horizons) => commands
+    let mut statuses = Vec::with_capacity(robots.len());
+    let mut references_m = Vec::with_capacity(robots.len());
+    for i in 0..robots.len() {
+        let obs = observation(model, references, d, i, d.drivers[i].horizon());
+        references_m.push(obs.reference.position_m[0]);
+        let out = match &mut d.drivers[i] {
+            Driver::Controller(c) => sanitize(c.step(&obs.input())),
+            Driver::Command(command) => ControlOutput::from_command(*command),
+        };
+        if let ControlStatus::Error(message) = &out.status {
+            return Err(SimError::Controller {
+                robot: model.robots()[i].id.clone(),
+                message: message.clone(),
+            });
+        }
+        d.metrics.observe_control(i, &out);
+        d.commands[i] = out.command;
+        d.last_force_n[i] = out.command.force_n;
+        statuses.push(out.status);
+    }
+
+    // record: (world truth, references, commands) => step record, tracking metrics
+    let record = StepRecord {
+        t_s,
+        references_m,
+        commands: d.commands.clone(),
+        robot_currents_mps: robots
+            .iter()
+            .enumerate()
+            .map(|(i, s)| d.currents.sample(&s.position_m, Some(i)))
+            .collect(),
+        obstacle_currents_mps: obstacles
+            .iter()
+            .map(|s| d.currents.sample(&s.position_m, None))
+            .collect(),
+        statuses,
+        robots,
+        obstacles,
+    };
+    // Tracking is sampled at control steps, against the reference at the same instant.
+    for (i, r) in references.iter().enumerate() {
+        d.metrics.observe_tracking(
+            i,
+            t_s,
+            &record.robots[i].position_m,
+            &record.references_m[i],
+            &r.goal_m(),
+            r.goal_tolerance_m(),
+        );
+    }
+
+    d.frames.clear();
+    let mut camera_fault = None;
+    for _ in 0..model.physics_steps_per_control() {
+        physics_step(model, d);
+        if let (Some(cam), None) = (camera.as_mut(), &camera_fault) {
+            camera_fault = camera_stage(model, cam, d).err();
+        }
+    }
+    d.clock.control_step += 1;
+    d.last_step = Some(record);
+
+    // sense: (world truth) => estimates for the next step
+    let t_next_s = d.clock.time_s(model);
+    let robots = d.world.robot_states();
+    let obstacles = d.world.obstacle_states();
+    d.estimates = d.sensing.sense(t_next_s, &robots, &obstacles);
+    match camera_fault {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// currents → actuate → physics → measure, for one physics step.
+fn physics_step(model: &Model, d: &mut Data) {
+    let dt_s = model.physics_dt_s();
+    let states = d.world.robot_states();
+    let n = states.len();
+
+    // currents: (t, robot states) => water velocity at each robot
+    let sources: Vec<WakeSource> = states
+        .iter()
+        .map(|s| WakeSource {
+            position_m: s.position_m,
+            velocity_mps: s.velocity_mps,
+        })
+        .collect();
+    let field_t_s = d.currents.time_s();
+    d.currents.advance(field_t_s, dt_s, &sources);
+    let water: Vec<Vector3<f64>> = states
+        .iter()
+        .enumerate()
+        .map(|(i, s)| d.currents.sample(&s.position_m, Some(i)))
+        .collect();
+
+    // actuate: (commands, yaw) => applied wrenches
+    let mut wrenches = Vec::with_capacity(n);
+    let mut saturated = Vec::with_capacity(n);
+    for ((actuator, command), state) in d.actuators.iter_mut().zip(&d.commands).zip(&states) {
+        let a = actuator.actuate(command, state.yaw_rad, dt_s);
+        wrenches.push((a.force_world_n, a.torque_z_nm));
+        saturated.push(a.saturated);
+    }
+
+    // physics: (wrenches, currents) => world at t + dt, pair distances
+    let pairs = d.world.step(&wrenches, &water).to_vec();
+    d.clock.physics_step += 1;
+    let t_after_s = d.clock.physics_time_s(model);
+
+    // measure: (world, pairs, wrenches) => metrics
+    let robot_positions: Vec<Vector3<f64>> = d
+        .world
+        .robot_states()
+        .iter()
+        .map(|s| s.position_m)
+        .collect();
+    let obstacle_positions: Vec<Vector3<f64>> = d
+        .world
+        .obstacle_states()
+        .iter()
+        .map(|s| s.position_m)
+        .collect();
+    for (i, p) in robot_positions.iter().enumerate() {
+        d.metrics
+            .observe_physics(i, dt_s, p, &wrenches[i].0, saturated[i]);
+    }
+    for s in &pairs {
+        let label = match s.kind {
+            PairKind::RobotWall => {
+                d.metrics.observe_wall(s.a, s.touching);
+                continue;
+            }
+            PairKind::RobotRobot => PairKindLabel::RobotRobot,
+            PairKind::RobotObstacle => PairKindLabel::RobotObstacle,
+        };
+        let b_position = match label {
+            PairKindLabel::RobotRobot => robot_positions.get(s.b),
+            PairKindLabel::RobotObstacle => obstacle_positions.get(s.b),
+        };
+        let positions = robot_positions.get(s.a).zip(b_position);
+        if let Some(k) = d.metrics.pair_index(label, s.a, s.b) {
+            d.metrics
+                .observe_pair_at(k, t_after_s, s.centre_distance_m, s.touching, positions);
+        }
+    }
+}
+
+/// camera: (world truth, t) => frame => tracker fixes => filters, when a frame is due.
+fn camera_stage(model: &Model, cam: &mut Camera<'_>, d: &mut Data) -> Result<(), SimError> {
+    let t_s = d.clock.physics_time_s(model);
+    let period_s = 1.0 / model.sensing().camera.rate_hz;
+    if t_s + 1e-9 < d.clock.frame as f64 * period_s {
+        return Ok(());
+    }
+    let index = d.clock.frame;
+    d.clock.frame += 1;
+    let keep = cam.film_every.is_some_and(|k| index % k == 0);
+    let tracking = d.sensing.camera_mut().is_some();
+    if !tracking && !keep {
+        // Filming only: draw just the frames that are kept.
+        return Ok(());
+    }
+    let robots = d.world.robot_states();
+    let obstacles = d.world.obstacle_states();
+    let bodies = scene_bodies(model, &robots, &obstacles);
+    let nominal = model.camera();
+    let taken_by = cam.source.camera_for_frame(nominal, index);
+    let image = cam
+        .source
+        .draw(model.pool(), &bodies, t_s, index, &taken_by)
+        .map_err(|e| {
+            tracing::error!(error = %e, frame = index, "the camera failed; no more frames");
+            SimError::CameraFrame(format!("camera frame {index} at t = {t_s:.3} s: {e}"))
+        })?;
+    let report = d.sensing.camera_mut().map(|c| {
+        let z: Vec<f64> = robots.iter().map(|s| s.position_m.z).collect();
+        // The tracker knows only the nominal camera, not the UAV's drift.
+        c.observe_frame(t_s, &image, nominal, &z)
+    });
+    if let Some(report) = &report {
+        let truth: Vec<Vector3<f64>> = robots
+            .iter()
+            .chain(obstacles.iter())
+            .map(|s| s.position_m)
+            .collect();
+        d.metrics.observe_frame(report, &truth);
+    }
+    let image = Arc::new(image);
+    d.frames.push(FrameRecord {
+        index,
+        t_s,
+        camera: taken_by,
+        robots,
+        obstacles,
+        report,
+        image: keep.then(|| Arc::clone(&image)),
+    });
+    d.last_image = Some(image);
+    Ok(())
+}
+
+/// The true states of every body now (robots, obstacles).
+pub(super) fn truth(d: &Data) -> (Vec<BodyState>, Vec<BodyState>) {
+    (d.world.robot_states(), d.world.obstacle_states())
+}
