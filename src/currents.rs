@@ -118,7 +118,6 @@ impl CurrentTerms {
 #[derive(Debug, Clone)]
 pub struct CurrentField {
     scale: f64,
-    time_s: f64,
     steady: Option<(f64, Vector3<f64>)>,
     gauss_markov: Option<GaussMarkov>,
     circulation: Option<Circulation>,
@@ -131,7 +130,6 @@ impl CurrentField {
     pub fn new(config: &CurrentsConfig, pool: Option<PoolBounds>, seed: u64) -> Self {
         Self {
             scale: config.scale,
-            time_s: 0.0,
             steady: config.steady.as_ref().map(|s| {
                 let v = s.velocity_mps;
                 (s.scale, Vector3::new(v[0], v[1], v[2]))
@@ -149,8 +147,9 @@ impl CurrentField {
         }
     }
 
-    /// Advance the stateful terms (Gauss–Markov, gusts, wake history) from t_s to t_s + dt_s;
-    /// sources are the robots in scenario order, at time t_s.
+    /// Advance the stateful terms (Gauss–Markov, mode amplitudes, gusts, wake history) from
+    /// t_s to t_s + dt_s (the run's clock); sources are the robots in scenario order, at time
+    /// t_s. The field keeps no clock of its own: [`Self::sample`] is told the time.
     pub fn advance(&mut self, t_s: f64, dt_s: f64, sources: &[WakeSource]) {
         let new_time_s = t_s + dt_s;
         if let Some(g) = &mut self.gauss_markov {
@@ -165,20 +164,29 @@ impl CurrentField {
         if let Some(g) = &mut self.gusts {
             g.advance_to(new_time_s);
         }
-        self.time_s = new_time_s;
     }
 
-    /// The current at p at the field's present time, m/s; `exclude_source = Some(i)` drops robot
-    /// i's direct wake (its wall reflections stay).
-    pub fn sample(&self, p_world_m: &Vector3<f64>, exclude_source: Option<usize>) -> Vector3<f64> {
+    /// The current at p at `t_s`, the time of the last advance, m/s; `exclude_source = Some(i)`
+    /// drops robot i's direct wake (its wall reflections stay).
+    pub fn sample(
+        &self,
+        p_world_m: &Vector3<f64>,
+        t_s: f64,
+        exclude_source: Option<usize>,
+    ) -> Vector3<f64> {
         if self.scale == 0.0 {
             return Vector3::zeros();
         }
-        self.sample_terms(p_world_m, exclude_source).total()
+        self.sample_terms(p_world_m, t_s, exclude_source).total()
     }
 
     /// Like [`Self::sample`], split by term (for plots and diagnostics).
-    pub fn sample_terms(&self, p: &Vector3<f64>, exclude_source: Option<usize>) -> CurrentTerms {
+    pub fn sample_terms(
+        &self,
+        p: &Vector3<f64>,
+        t_s: f64,
+        exclude_source: Option<usize>,
+    ) -> CurrentTerms {
         let s = self.scale;
         let mut out = CurrentTerms::default();
         if let Some((k, v)) = &self.steady {
@@ -191,7 +199,7 @@ impl CurrentField {
             out.circulation = s * c.scale * c.velocity(p);
         }
         if let Some(w) = &self.wakes {
-            let (direct, reflected) = w.velocity(p, self.time_s, exclude_source);
+            let (direct, reflected) = w.velocity(p, t_s, exclude_source);
             out.wakes_direct = s * w.scale * direct;
             out.wakes_reflected = s * w.scale * reflected;
         }
@@ -199,11 +207,6 @@ impl CurrentField {
             out.gusts = s * g.scale * g.velocity(p);
         }
         out
-    }
-
-    /// The present time of the field, s.
-    pub fn time_s(&self) -> f64 {
-        self.time_s
     }
 
     /// Whether any term is on with a non-zero scale (callers may skip sampling otherwise).
@@ -700,7 +703,7 @@ mod tests {
         };
         let f = CurrentField::new(&cfg, Some(pool()), 1);
         for p in [Vector3::new(0.1, 0.2, -0.3), Vector3::new(3.0, 2.0, -0.9)] {
-            assert_eq!(f.sample(&p, None), Vector3::new(0.01, -0.02, 0.0));
+            assert_eq!(f.sample(&p, 0.0, None), Vector3::new(0.01, -0.02, 0.0));
         }
         assert!(f.is_active());
         assert!(!CurrentField::new(&CurrentsConfig::default(), None, 1).is_active());

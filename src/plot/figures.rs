@@ -922,7 +922,7 @@ impl<'a> CurrentArrows<'a> {
                             y0 + (y1 - y0) * (gy as f64 + 0.5) / GRID as f64,
                             z,
                         );
-                        let u = field.sample(&p, None);
+                        let u = field.sample(&p, t_k, None);
                         pts.push(((p.x, p.y), (u.x, u.y)));
                     }
                 }

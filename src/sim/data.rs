@@ -20,8 +20,13 @@ use crate::world::{BodyState, World};
 /// Random stream of the controllers (RS-AMPC's escape draws), one seed per robot.
 pub(super) const CONTROLLER_SEED_STREAM: u64 = 0x434f_4e54;
 
-/// The run's one clock: counters, from which every time is derived.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// The run's one clock. No stage keeps time of its own: each is told it from here.
+///
+/// Counters give the instants of the grids: control step k at k·T, physics step n at n·dt,
+/// camera frame f due at f / `rate_hz`. The time the moving parts integrate over (the current
+/// field, the obstacles' paths) is accumulated step by step, t ← t + dt, as MuJoCo does; it
+/// agrees with n·dt to a few units in the last place.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Clock {
     /// Control steps taken.
     pub control_step: u64,
@@ -29,6 +34,8 @@ pub struct Clock {
     pub physics_step: u64,
     /// Camera frames taken (drawn or skipped); frame k is due at k / `rate_hz`.
     pub frame: u64,
+    /// Simulated time integrated over the physics steps taken (t ← t + dt), s.
+    pub integrated_s: f64,
 }
 
 impl Clock {
@@ -37,9 +44,17 @@ impl Clock {
         self.control_step as f64 * model.control_period_s()
     }
 
-    /// Simulated time after the physics steps taken, s.
+    /// Simulated time after the physics steps taken, on the physics grid (n·dt), s.
     pub fn physics_time_s(&self, model: &Model) -> f64 {
         self.physics_step as f64 * model.physics_dt_s()
+    }
+
+    /// One physics step of `dt_s`: the integrated time before and after it.
+    pub fn tick(&mut self, dt_s: f64) -> (f64, f64) {
+        let t0_s = self.integrated_s;
+        self.physics_step += 1;
+        self.integrated_s = t0_s + dt_s;
+        (t0_s, self.integrated_s)
     }
 }
 

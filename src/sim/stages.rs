@@ -106,6 +106,7 @@ pub(super) fn control_step(
     }
 
     // record: (world truth, references, commands) => step record, tracking metrics
+    let now_s = d.clock.integrated_s;
     let record = StepRecord {
         t_s,
         references_m,
@@ -113,11 +114,11 @@ pub(super) fn control_step(
         robot_currents_mps: robots
             .iter()
             .enumerate()
-            .map(|(i, s)| d.currents.sample(&s.position_m, Some(i)))
+            .map(|(i, s)| d.currents.sample(&s.position_m, now_s, Some(i)))
             .collect(),
         obstacle_currents_mps: obstacles
             .iter()
-            .map(|s| d.currents.sample(&s.position_m, None))
+            .map(|s| d.currents.sample(&s.position_m, now_s, None))
             .collect(),
         statuses,
         robots,
@@ -171,12 +172,12 @@ fn physics_step(model: &Model, d: &mut Data) {
             velocity_mps: s.velocity_mps,
         })
         .collect();
-    let field_t_s = d.currents.time_s();
-    d.currents.advance(field_t_s, dt_s, &sources);
+    let (t0_s, t1_s) = d.clock.tick(dt_s);
+    d.currents.advance(t0_s, dt_s, &sources);
     let water: Vec<Vector3<f64>> = states
         .iter()
         .enumerate()
-        .map(|(i, s)| d.currents.sample(&s.position_m, Some(i)))
+        .map(|(i, s)| d.currents.sample(&s.position_m, t1_s, Some(i)))
         .collect();
 
     // actuate: (commands, yaw) => applied wrenches
@@ -189,8 +190,7 @@ fn physics_step(model: &Model, d: &mut Data) {
     }
 
     // physics: (wrenches, currents) => world at t + dt, pair distances
-    let pairs = d.world.step(&wrenches, &water).to_vec();
-    d.clock.physics_step += 1;
+    let pairs = d.world.step(t0_s, t1_s, &wrenches, &water).to_vec();
     let t_after_s = d.clock.physics_time_s(model);
 
     // measure: (world, pairs, wrenches) => metrics

@@ -512,12 +512,15 @@ impl World {
         (a < n && w < k).then(|| n * (n.saturating_sub(1)) / 2 + n * m + a * k + w)
     }
 
-    /// One physics step: `wrenches[i]` = (world force N, yaw torque N m) for robot i (after
-    /// actuation), `currents[i]` = water velocity at robot i (m/s). Missing entries count as zero,
+    /// One physics step from `t0_s` to `t1_s` (the run's clock; `t1_s − t0_s` is the physics
+    /// step): `wrenches[i]` = (world force N, yaw torque N m) for robot i (after actuation),
+    /// `currents[i]` = water velocity at robot i (m/s). Missing entries count as zero,
     /// non-finite components as zero. Moves the obstacles, steps rapier, then measures every pair
     /// with parry and returns the samples (order: [`Self::pair_samples`]).
     pub fn step(
         &mut self,
+        t0_s: f64,
+        t1_s: f64,
         wrenches: &[(Vector3<f64>, f64)],
         currents: &[Vector3<f64>],
     ) -> &[PairSample] {
@@ -550,7 +553,7 @@ impl World {
             rb.add_torque(GVec::new(0.0, 0.0, total_torque as f32), true);
         }
         for o in &mut self.obstacles {
-            let jumped = o.path.advance(dt);
+            let jumped = o.path.advance(t0_s, t1_s);
             let target = to_glam(&o.path.position_m());
             if let Some(rb) = self.phys.bodies.get_mut(o.body) {
                 if jumped {
@@ -680,8 +683,9 @@ mod tests {
             "#,
         );
         let mut w = World::new(&s);
-        for _ in 0..200 {
-            w.step(&[(Vector3::new(1.0, -0.5, 0.8), 0.01)], &[]);
+        for k in 0..200 {
+            let t = k as f64 * 0.005;
+            w.step(t, t + 0.005, &[(Vector3::new(1.0, -0.5, 0.8), 0.01)], &[]);
         }
         let st = w.robot_state(0);
         assert!(

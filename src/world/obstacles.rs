@@ -88,9 +88,10 @@ pub struct ObstaclePath {
     speed_mps: f64,
     wander: Option<Wander>,
     start_delay_s: f64,
-    time_s: f64,
     /// Unfolded distance travelled (≥ 0).
     travelled_m: f64,
+    /// Speed at the time of the last advance, m/s.
+    speed_now_mps: f64,
 }
 
 impl ObstaclePath {
@@ -126,7 +127,7 @@ impl ObstaclePath {
             let last = cumulative_m.last().copied().unwrap_or(0.0);
             cumulative_m.push(last + (pair[1] - pair[0]).norm());
         }
-        Self {
+        let mut path = Self {
             vertices,
             cumulative_m,
             at_end: cfg.at_end,
@@ -134,9 +135,11 @@ impl ObstaclePath {
             speed_mps: cfg.speed_mps,
             wander,
             start_delay_s: cfg.start_delay_s,
-            time_s: 0.0,
             travelled_m: 0.0,
-        }
+            speed_now_mps: 0.0,
+        };
+        path.speed_now_mps = path.speed_at(0.0);
+        path
     }
 
     /// Total path length, m (a closed `waypoints` loop includes the leg back to the start).
@@ -144,19 +147,20 @@ impl ObstaclePath {
         self.cumulative_m.last().copied().unwrap_or(0.0)
     }
 
-    /// Time since the run started, s.
-    pub fn time_s(&self) -> f64 {
-        self.time_s
-    }
-
     /// Unfolded distance travelled so far, m.
     pub fn travelled_m(&self) -> f64 {
         self.travelled_m
     }
 
-    /// Present speed along the path, m/s (0 before the start delay and once stopped).
+    /// Present speed along the path (at the time of the last advance), m/s: 0 before the start
+    /// delay and once stopped.
     pub fn speed_mps(&self) -> f64 {
-        let moving_s = self.time_s - self.start_delay_s;
+        self.speed_now_mps
+    }
+
+    /// Speed along the path at `t_s` given the progress so far, m/s.
+    fn speed_at(&self, t_s: f64) -> f64 {
+        let moving_s = t_s - self.start_delay_s;
         if moving_s < 0.0 || self.length_m() <= 0.0 || self.stopped() {
             return 0.0;
         }
@@ -246,12 +250,18 @@ impl ObstaclePath {
         }
     }
 
-    /// Advance by `dt_s`. Returns true when the obstacle jumped (a `line` with `at_end = loop`
-    /// wrapped round), so the caller teleports the body rather than sweeping it back.
-    pub fn advance(&mut self, dt_s: f64) -> bool {
-        let t0 = (self.time_s - self.start_delay_s).max(0.0);
-        self.time_s += dt_s;
-        let t1 = (self.time_s - self.start_delay_s).max(0.0);
+    /// Advance from `t0_s` to `t1_s` (the run's clock). Returns true when the obstacle jumped
+    /// (a `line` with `at_end = loop` wrapped round), so the caller teleports the body rather
+    /// than sweeping it back.
+    pub fn advance(&mut self, t0_s: f64, t1_s: f64) -> bool {
+        let jumped = self.travel(t0_s, t1_s);
+        self.speed_now_mps = self.speed_at(t1_s);
+        jumped
+    }
+
+    fn travel(&mut self, t0_s: f64, t1_s: f64) -> bool {
+        let t0 = (t0_s - self.start_delay_s).max(0.0);
+        let t1 = (t1_s - self.start_delay_s).max(0.0);
         let len = self.length_m();
         if t1 <= t0 || len <= 0.0 || self.stopped() {
             return false;
@@ -296,8 +306,8 @@ mod tests {
         let mut p = ObstaclePath::new(&cfg, 1, 0);
         assert!((p.length_m() - (2.0 + 2f64.sqrt())).abs() < 1e-12);
         let mut last = p.position_m();
-        for _ in 0..10_000 {
-            assert!(!p.advance(0.01));
+        for k in 0..10_000 {
+            assert!(!p.advance(k as f64 * 0.01, (k + 1) as f64 * 0.01));
             let now = p.position_m();
             assert!((now - last).norm() <= 0.1 * 0.01 + 1e-12);
             last = now;
@@ -308,8 +318,8 @@ mod tests {
     fn line_loop_jumps_back() {
         let mut p = ObstaclePath::new(&line(PathEnd::Loop), 1, 0);
         let mut jumps = 0;
-        for _ in 0..2500 {
-            if p.advance(0.01) {
+        for k in 0..2500 {
+            if p.advance(k as f64 * 0.01, (k + 1) as f64 * 0.01) {
                 jumps += 1;
             }
         }
@@ -320,8 +330,8 @@ mod tests {
     #[test]
     fn bounce_velocity_reverses() {
         let mut p = ObstaclePath::new(&line(PathEnd::Bounce), 1, 0);
-        for _ in 0..1500 {
-            p.advance(0.01);
+        for k in 0..1500 {
+            p.advance(k as f64 * 0.01, (k + 1) as f64 * 0.01);
         }
         assert!((p.position_m().x - 0.5).abs() < 1e-9);
         assert!((p.velocity_mps().x + 0.1).abs() < 1e-12);

@@ -35,22 +35,26 @@ fn circulation_has_no_flow_through_the_walls() {
     let mut tangential_peak: f64 = 0.0;
     for step in 0..8 {
         field.advance(step as f64 * 3.7, 3.7, &[]);
+        let now = (step + 1) as f64 * 3.7;
         for i in 0..=200 {
             let s = i as f64 / 200.0;
             for z in [-0.9, -0.5, -0.1] {
                 // walls x = 0 and x = L: the normal is x
                 for x in [0.0, l] {
-                    let v = field.sample(&Vector3::new(x, s * w, z), None);
+                    let v = field.sample(&Vector3::new(x, s * w, z), now, None);
                     assert!(v.x.abs() < 1e-9, "u = {} at x = {x}, y = {}", v.x, s * w);
                     tangential_peak = tangential_peak.max(v.y.abs());
                 }
                 // walls y = 0 and y = W: the normal is y
                 for y in [0.0, w] {
-                    let v = field.sample(&Vector3::new(s * l, y, z), None);
+                    let v = field.sample(&Vector3::new(s * l, y, z), now, None);
                     assert!(v.y.abs() < 1e-9, "v = {} at x = {}, y = {y}", v.y, s * l);
                     tangential_peak = tangential_peak.max(v.x.abs());
                 }
-                assert_eq!(field.sample(&Vector3::new(s * l, s * w, z), None).z, 0.0);
+                assert_eq!(
+                    field.sample(&Vector3::new(s * l, s * w, z), now, None).z,
+                    0.0
+                );
             }
         }
     }
@@ -78,6 +82,7 @@ fn circulation_is_divergence_free() {
     let mut strain_peak: f64 = 0.0;
     for step in 0..5 {
         field.advance(step as f64 * 5.0, 5.0, &[]);
+        let now = (step + 1) as f64 * 5.0;
         for _ in 0..400 {
             let p = Vector3::new(
                 rng.random_range(0.01..l - 0.01),
@@ -86,10 +91,12 @@ fn circulation_is_divergence_free() {
             );
             let dx = Vector3::new(h, 0.0, 0.0);
             let dy = Vector3::new(0.0, h, 0.0);
-            let du_dx =
-                (field.sample(&(p + dx), None).x - field.sample(&(p - dx), None).x) / (2.0 * h);
-            let dv_dy =
-                (field.sample(&(p + dy), None).y - field.sample(&(p - dy), None).y) / (2.0 * h);
+            let du_dx = (field.sample(&(p + dx), now, None).x
+                - field.sample(&(p - dx), now, None).x)
+                / (2.0 * h);
+            let dv_dy = (field.sample(&(p + dy), now, None).y
+                - field.sample(&(p - dy), now, None).y)
+                / (2.0 * h);
             assert!(
                 (du_dx + dv_dy).abs() < tol,
                 "div = {} at {p:?} (du/dx = {du_dx}, tol {tol})",
@@ -129,9 +136,10 @@ fn gauss_markov_matches_its_configured_mean_and_sigma() {
     let mut xs = Vec::with_capacity(n);
     for k in 0..n {
         field.advance(k as f64 * dt_s, dt_s, &[]);
-        let v = field.sample(&p, None);
+        let now = (k + 1) as f64 * dt_s;
+        let v = field.sample(&p, now, None);
         // spatially uniform
-        assert_eq!(v, field.sample(&Vector3::new(-40.0, 7.0, -2.0), None));
+        assert_eq!(v, field.sample(&Vector3::new(-40.0, 7.0, -2.0), now, None));
         xs.push(v);
     }
     for axis in 0..3 {
@@ -177,7 +185,8 @@ fn gauss_markov_respects_its_clamp() {
     let mut hit = [false; 3];
     for k in 0..20_000 {
         field.advance(k as f64 * 0.01, 0.01, &[]);
-        let v = field.sample(&Vector3::zeros(), None);
+        let now = (k + 1) as f64 * 0.01;
+        let v = field.sample(&Vector3::zeros(), now, None);
         for (i, c) in [0.03, 0.04, 0.01].iter().enumerate() {
             assert!(v[i].abs() <= *c, "axis {i}: {}", v[i]);
             hit[i] |= v[i].abs() == *c;
@@ -228,9 +237,9 @@ fn wake_reflection_arrives_with_the_configured_delay_and_attenuation() {
         let t = k as f64 / 100.0;
         let robot = robot_at(t);
         field.advance(t, dt, &[robot]);
-        let now = field.time_s();
-        let reflected = field.sample(&probe, Some(0));
-        let total = field.sample(&probe, None);
+        let now = t + dt;
+        let reflected = field.sample(&probe, now, Some(0));
+        let total = field.sample(&probe, now, None);
         // excluding the robot drops exactly its direct wake
         let direct = gain * kernel((probe - robot.position_m).norm()) * robot.velocity_mps;
         assert!((total - reflected - direct).norm() < 1e-15);
@@ -297,8 +306,9 @@ fn second_order_images_are_attenuated_twice() {
             f.advance(k as f64 * 0.01, 0.01, &[robot]);
         }
     }
-    let first = fields[0].sample(&probe, Some(0));
-    let both = fields[1].sample(&probe, Some(0));
+    let now = 2.0;
+    let first = fields[0].sample(&probe, now, Some(0));
+    let both = fields[1].sample(&probe, now, Some(0));
     let k = |d: f64| (-(d * d) / 0.16).exp();
     // order 1: images at y = −0.3 and y = 0.9, both moving at −0.1 in y
     let expected_first = 0.5 * -0.1 * (k(0.5) + k(0.7));
@@ -353,11 +363,12 @@ fn run(cfg: &CurrentsConfig, pool: Option<PoolBounds>, seed: u64) -> Vec<Vector3
             })
             .collect();
         field.advance(t, dt, &sources);
+        let now = t + dt;
         for p in &probes {
-            out.push(field.sample(p, None));
+            out.push(field.sample(p, now, None));
         }
         for (i, s) in sources.iter().enumerate() {
-            out.push(field.sample(&s.position_m, Some(i)));
+            out.push(field.sample(&s.position_m, now, Some(i)));
         }
     }
     out
@@ -428,13 +439,16 @@ fn term_scale_multiplies_only_its_term() {
     for k in 0..100 {
         a.advance(k as f64 * 0.1, 0.1, &[]);
         b.advance(k as f64 * 0.1, 0.1, &[]);
-        let (ta, tb) = (a.sample_terms(&p, None), b.sample_terms(&p, None));
+        let now = (k + 1) as f64 * 0.1;
+        let (ta, tb) = (a.sample_terms(&p, now, None), b.sample_terms(&p, now, None));
         assert_eq!(tb.circulation, 2.0 * ta.circulation);
         assert_eq!(
             (tb.gauss_markov, tb.gusts, tb.steady),
             (ta.gauss_markov, ta.gusts, ta.steady)
         );
-        assert!((b.sample(&p, None) - a.sample(&p, None) - ta.circulation).norm() < 1e-15);
+        assert!(
+            (b.sample(&p, now, None) - a.sample(&p, now, None) - ta.circulation).norm() < 1e-15
+        );
     }
 }
 
@@ -453,7 +467,7 @@ fn currents_table_parses_and_validates() {
     let mut f = CurrentField::new(&cfg, Some(POOL), 1);
     f.advance(0.0, 0.01, &[]);
     assert!(f
-        .sample(&Vector3::new(1.0, 1.0, -0.5), None)
+        .sample(&Vector3::new(1.0, 1.0, -0.5), 0.01, None)
         .iter()
         .all(|x| x.is_finite()));
 }

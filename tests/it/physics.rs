@@ -36,11 +36,12 @@ fn open_robot(dt: f64, yaw: f64) -> Model {
 /// Coast from `v0` along world `dir` until v < 1e-4 m/s; total distance including the linear tail.
 fn coast_distance(dt: f64, v0: f64, yaw: f64, dir: Vector3<f64>) -> f64 {
     let mut w = World::new(&open_robot(dt, yaw));
+    let mut n = 0;
     let start = w.robot_state(0).position_m;
     w.set_robot_velocity(0, &(dir * v0), 0.0);
     let mut steps = 0;
     loop {
-        w.step(&[], &[]);
+        tick(&mut w, &mut n, &[], &[]);
         steps += 1;
         let v = w.robot_state(0).velocity_mps.norm();
         if v < 1e-4 {
@@ -71,9 +72,10 @@ fn coasting_stops_at_the_closed_form_distance() {
 fn terminal_velocity_under_constant_thrust() {
     for f in [0.5, 1.5] {
         let mut w = World::new(&open_robot(0.005, 0.3));
+        let mut n = 0;
         let force = Vector3::new(f * 0.3f64.cos(), f * 0.3f64.sin(), 0.0);
         for _ in 0..(40.0 / 0.005) as usize {
-            w.step(&[(force, 0.0)], &[]);
+            tick(&mut w, &mut n, &[(force, 0.0)], &[]);
         }
         let v = w.robot_state(0).velocity_mps.norm();
         let exact = terminal_speed_mps(B_XY, C_XY, f);
@@ -82,8 +84,9 @@ fn terminal_velocity_under_constant_thrust() {
     }
     // Vertical: D_l,z = 3, D_nl,z = 30 through the z effective-mass scaling.
     let mut w = World::new(&open_robot(0.005, 0.0));
+    let mut n = 0;
     for _ in 0..(40.0 / 0.005) as usize {
-        w.step(&[(Vector3::new(0.0, 0.0, -1.0), 0.0)], &[]);
+        tick(&mut w, &mut n, &[(Vector3::new(0.0, 0.0, -1.0), 0.0)], &[]);
     }
     let vz = w.robot_state(0).velocity_mps.z;
     let exact = -terminal_speed_mps(3.0, 30.0, 1.0);
@@ -94,9 +97,10 @@ fn terminal_velocity_under_constant_thrust() {
 fn terminal_velocity_follows_the_water() {
     // At rest in a steady current and without thrust the robot drifts with the water.
     let mut w = World::new(&open_robot(0.005, 0.0));
+    let mut n = 0;
     let current = Vector3::new(0.1, -0.05, 0.0);
     for _ in 0..(40.0 / 0.005) as usize {
-        w.step(&[], &[current]);
+        tick(&mut w, &mut n, &[], &[current]);
     }
     let v = w.robot_state(0).velocity_mps;
     assert!((v - current).norm() < 1e-4, "{v:?}");
@@ -117,9 +121,10 @@ fn neutral_buoyancy_holds_depth_for_a_minute() {
             "#
         ));
         let mut w = World::new(&s);
+        let mut n = 0;
         let z0: Vec<f64> = (0..2).map(|i| w.robot_state(i).position_m.z).collect();
         for _ in 0..(60.0f64 / w.dt_s()).round() as usize {
-            w.step(&[], &[]);
+            tick(&mut w, &mut n, &[], &[]);
         }
         for (i, z) in z0.iter().enumerate() {
             let dz = (w.robot_state(i).position_m.z - z).abs();
@@ -138,8 +143,9 @@ fn neutral_buoyancy_holds_depth_for_a_minute() {
         "#,
     );
     let mut w = World::new(&s);
+    let mut n = 0;
     for _ in 0..4000 {
-        w.step(&[], &[]);
+        tick(&mut w, &mut n, &[], &[]);
     }
     let vz = w.robot_state(0).velocity_mps.z;
     let exact = terminal_speed_mps(3.0, 30.0, 0.5);
@@ -163,12 +169,24 @@ fn obstacle_world(path: &str, seed: u64) -> World {
     World::new(&s)
 }
 
-/// Step `w` (which has taken `steps` steps so far) until `t` s, the way the simulation's
-/// clock counts time.
-fn run_to(w: &mut World, steps: &mut u64, t: f64) {
-    while (*steps as f64) * w.dt_s() < t - 1e-9 {
-        w.step(&[], &[]);
-        *steps += 1;
+/// One physics step of `w`, which has taken `n` steps so far (the simulation's clock does this
+/// in a run).
+fn tick(
+    w: &mut World,
+    n: &mut u64,
+    wrenches: &[(Vector3<f64>, f64)],
+    currents: &[Vector3<f64>],
+) -> Vec<shoal::world::PairSample> {
+    let dt = w.dt_s();
+    let (t0, t1) = (*n as f64 * dt, (*n + 1) as f64 * dt);
+    *n += 1;
+    w.step(t0, t1, wrenches, currents).to_vec()
+}
+
+/// Step `w` (which has taken `n` steps so far) until `t` s.
+fn run_to(w: &mut World, n: &mut u64, t: f64) {
+    while (*n as f64) * w.dt_s() < t - 1e-9 {
+        tick(w, n, &[], &[]);
     }
 }
 
@@ -178,11 +196,11 @@ fn obstacle_follows_its_line_then_stops() {
         "{ start_m = [0.0, 0.0, -0.5], end_m = [1.0, 0.0, -0.5], speed_mps = 0.1, start_delay_s = 2.0 }",
         1,
     );
-    let mut steps = 0;
-    run_to(&mut w, &mut steps, 1.0);
+    let mut n = 0;
+    run_to(&mut w, &mut n, 1.0);
     assert_eq!(w.obstacle_state(0).position_m, Vector3::new(0.0, 0.0, -0.5));
     assert_eq!(w.obstacle_state(0).velocity_mps, Vector3::zeros());
-    run_to(&mut w, &mut steps, 7.0);
+    run_to(&mut w, &mut n, 7.0);
     let st = w.obstacle_state(0);
     assert!(
         (st.position_m - Vector3::new(0.5, 0.0, -0.5)).norm() < 1e-9,
@@ -194,7 +212,7 @@ fn obstacle_follows_its_line_then_stops() {
     let sample = w.pair_samples()[w.robot_obstacle_index(0, 0).unwrap()];
     assert_eq!(sample.kind, PairKind::RobotObstacle);
     assert!((sample.centre_distance_m - (robot - st.position_m).norm()).abs() < 1e-5);
-    run_to(&mut w, &mut steps, 15.0);
+    run_to(&mut w, &mut n, 15.0);
     let st = w.obstacle_state(0);
     assert!((st.position_m - Vector3::new(1.0, 0.0, -0.5)).norm() < 1e-12);
     assert_eq!(st.velocity_mps, Vector3::zeros());
@@ -206,8 +224,8 @@ fn obstacle_bounces_back_along_its_line() {
         "{ start_m = [0.0, 0.0, -0.5], end_m = [0.0, 2.0, -0.5], speed_mps = 0.2, at_end = \"bounce\" }",
         1,
     );
-    let mut steps = 0;
-    run_to(&mut w, &mut steps, 13.0);
+    let mut n = 0;
+    run_to(&mut w, &mut n, 13.0);
     let st = w.obstacle_state(0);
     // 2.6 m travelled: 2 m out, 0.6 m back.
     assert!(
@@ -215,7 +233,7 @@ fn obstacle_bounces_back_along_its_line() {
         "{st:?}"
     );
     assert!((st.velocity_mps - Vector3::new(0.0, -0.2, 0.0)).norm() < 1e-12);
-    run_to(&mut w, &mut steps, 21.0);
+    run_to(&mut w, &mut n, 21.0);
     let st = w.obstacle_state(0);
     assert!(
         (st.position_m - Vector3::new(0.0, 0.2, -0.5)).norm() < 1e-9,
@@ -229,9 +247,10 @@ fn speed_wander_is_reproducible_and_in_range() {
     let path = "{ kind = \"waypoints\", start_m = [0.0, 0.0, -0.5], points_m = [[3.0, 0.0, -0.5], [3.0, 2.0, -0.5]], speed_mps = 0.1, speed_range_mps = [0.06, 0.16], speed_change_period_s = 1.5, at_end = \"loop\" }";
     let trace = |seed: u64| {
         let mut w = obstacle_world(path, seed);
+        let mut n = 0;
         let mut out = Vec::new();
         for _ in 0..12_000 {
-            w.step(&[], &[]);
+            tick(&mut w, &mut n, &[], &[]);
             out.push(w.obstacle_state(0));
         }
         out
@@ -366,11 +385,12 @@ fn robot_pushed_into_a_wall_touches_it_and_stays_in() {
         "#,
     );
     let mut w = World::new(&s);
+    let mut n = 0;
     let west = w.robot_wall_index(0, 1).unwrap();
     assert!(!w.pair_samples()[west].touching);
     let mut touching_steps = 0;
     for _ in 0..2000 {
-        let samples = w.step(&[(Vector3::new(-1.0, 0.0, 0.0), 0.0)], &[]);
+        let samples = tick(&mut w, &mut n, &[(Vector3::new(-1.0, 0.0, 0.0), 0.0)], &[]);
         if samples[west].touching {
             touching_steps += 1;
         }
@@ -406,9 +426,10 @@ fn robot_pushed_into_a_robot_registers_contact() {
         "#,
     );
     let mut w = World::new(&s);
+    let mut n = 0;
     let mut first_touch = None;
     for k in 0..2000 {
-        let samples = w.step(&[(Vector3::new(1.0, 0.0, 0.0), 0.0)], &[]);
+        let samples = tick(&mut w, &mut n, &[(Vector3::new(1.0, 0.0, 0.0), 0.0)], &[]);
         let p = samples[0];
         assert_eq!(p.kind, PairKind::RobotRobot);
         if p.touching && first_touch.is_none() {
@@ -438,9 +459,10 @@ fn obstacle_sweeps_a_robot_aside() {
         "#,
     );
     let mut w = World::new(&s);
+    let mut n = 0;
     let mut touched = false;
     for _ in 0..2000 {
-        touched |= w.step(&[], &[])[0].touching;
+        touched |= tick(&mut w, &mut n, &[], &[])[0].touching;
     }
     assert!(touched);
     assert!(
@@ -468,7 +490,8 @@ fn pair_distance_matches_sphere_sphere() {
         "#,
     );
     let mut w = World::new(&s);
-    let samples: Vec<shoal::world::PairSample> = w.step(&[], &[]).to_vec();
+    let mut n = 0;
+    let samples: Vec<shoal::world::PairSample> = tick(&mut w, &mut n, &[], &[]).to_vec();
     let (p0, p1, q) = (
         Vector3::<f64>::new(0.1, -0.2, -0.5),
         Vector3::new(0.9, 0.4, -0.8),
@@ -515,8 +538,9 @@ fn dt_error_table() {
             row += &format!(" {got:.5} m ({:+.3} %) |", 100.0 * (got - exact) / exact);
         }
         let mut w = World::new(&open_robot(dt, 0.0));
+        let mut n = 0;
         for _ in 0..(40.0 / dt) as usize {
-            w.step(&[(Vector3::new(1.0, 0.0, 0.0), 0.0)], &[]);
+            tick(&mut w, &mut n, &[(Vector3::new(1.0, 0.0, 0.0), 0.0)], &[]);
         }
         let exact = terminal_speed_mps(B_XY, C_XY, 1.0);
         let v = w.robot_state(0).velocity_mps.x;
@@ -545,22 +569,22 @@ fn step_cost_three_robots_one_obstacle() {
         "#,
     );
     let mut w = World::new(&s);
+    let mut n = 0;
     let wrenches = vec![(Vector3::new(0.3, 0.0, 0.0), 0.0); 3];
     let currents = vec![Vector3::new(0.01, 0.0, 0.0); 3];
     for _ in 0..1000 {
-        w.step(&wrenches, &currents);
+        tick(&mut w, &mut n, &wrenches, &currents);
     }
-    let n = 20_000;
+    let steps = 20_000;
     let t = std::time::Instant::now();
     let mut touching = 0;
-    for _ in 0..n {
-        touching += w
-            .step(&wrenches, &currents)
+    for _ in 0..steps {
+        touching += tick(&mut w, &mut n, &wrenches, &currents)
             .iter()
             .filter(|p| p.touching)
             .count();
     }
-    let us = t.elapsed().as_secs_f64() * 1e6 / n as f64;
+    let us = t.elapsed().as_secs_f64() * 1e6 / steps as f64;
     println!(
         "3 robots + 1 obstacle (pool): {us:.1} µs per physics step ({touching} touching samples)"
     );
