@@ -85,13 +85,13 @@ pub struct ObstaclePath {
     at_end: PathEnd,
     /// `loop` on a `line`: jump back instead of driving back.
     jump_loop: bool,
-    speed_mps: f64,
+    nominal_speed_mps: f64,
     wander: Option<Wander>,
     start_delay_s: f64,
     /// Unfolded distance travelled (≥ 0).
     travelled_m: f64,
     /// Speed at the time of the last advance, m/s.
-    speed_now_mps: f64,
+    speed_mps: f64,
 }
 
 impl ObstaclePath {
@@ -132,13 +132,13 @@ impl ObstaclePath {
             cumulative_m,
             at_end: cfg.at_end,
             jump_loop,
-            speed_mps: cfg.speed_mps,
+            nominal_speed_mps: cfg.speed_mps,
             wander,
             start_delay_s: cfg.start_delay_s,
             travelled_m: 0.0,
-            speed_now_mps: 0.0,
+            speed_mps: 0.0,
         };
-        path.speed_now_mps = path.speed_at(0.0);
+        path.speed_mps = path.speed_at(0.0);
         path
     }
 
@@ -155,7 +155,7 @@ impl ObstaclePath {
     /// Present speed along the path (at the time of the last advance), m/s: 0 before the start
     /// delay and once stopped.
     pub fn speed_mps(&self) -> f64 {
-        self.speed_now_mps
+        self.speed_mps
     }
 
     /// Speed along the path at `t_s` given the progress so far, m/s.
@@ -166,7 +166,7 @@ impl ObstaclePath {
         }
         match &self.wander {
             Some(w) => w.speed_at(moving_s),
-            None => self.speed_mps,
+            None => self.nominal_speed_mps,
         }
     }
 
@@ -255,7 +255,7 @@ impl ObstaclePath {
     /// than sweeping it back.
     pub fn advance(&mut self, t0_s: f64, t1_s: f64) -> bool {
         let jumped = self.travel(t0_s, t1_s);
-        self.speed_now_mps = self.speed_at(t1_s);
+        self.speed_mps = self.speed_at(t1_s);
         jumped
     }
 
@@ -268,7 +268,7 @@ impl ObstaclePath {
         }
         let d = match &mut self.wander {
             Some(w) => w.distance(t0, t1),
-            None => self.speed_mps * (t1 - t0),
+            None => self.nominal_speed_mps * (t1 - t0),
         };
         let before = (self.travelled_m / len).floor();
         self.travelled_m += d;
