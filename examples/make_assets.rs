@@ -5,6 +5,8 @@
 
 use std::path::Path;
 
+use shoal::math::{splitmix64_mix, GOLDEN_GAMMA};
+
 /// Texture size, px (a power of two, for the mip chain).
 const SIZE_PX: u32 = 256;
 /// Tiles per texture side.
@@ -14,12 +16,10 @@ const GROUT_PX: f64 = 3.0;
 
 /// A small integer hash (splitmix64's finaliser) mapped to 0…1.
 fn hash01(a: u64, b: u64) -> f64 {
-    let mut z = a
-        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
+    let z = splitmix64_mix(
+        a.wrapping_mul(GOLDEN_GAMMA)
+            .wrapping_add(b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F)),
+    );
     (z >> 11) as f64 / (1u64 << 53) as f64
 }
 

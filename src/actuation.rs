@@ -23,6 +23,7 @@
 use nalgebra::{Matrix3x4, Vector3, Vector4};
 
 use crate::control::Command;
+use crate::math::rotate_z;
 use crate::scenario::{ActuationConfig, ActuationKind};
 
 /// The wrench actually applied at one physics step.
@@ -86,12 +87,6 @@ fn lag_factor(lag_s: f64, dt_s: f64) -> f64 {
     } else {
         1.0
     }
-}
-
-/// Rotation of a horizontal vector by `yaw_rad` about +z.
-fn rotate_z(v: &Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
-    let (s, c) = yaw_rad.sin_cos();
-    Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
 }
 
 impl Actuator {

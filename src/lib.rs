@@ -47,6 +47,7 @@ pub mod control;
 pub mod currents;
 pub mod frames;
 pub mod hydro;
+pub mod math;
 pub mod mcap_log;
 pub mod metrics;
 pub mod output;

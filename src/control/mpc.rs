@@ -18,12 +18,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::model::{ModelParams, Prediction};
-use super::pd::wrap_angle;
 use super::qp::{
     QpBounds, QpDump, QpProblem, QpSolution, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow,
 };
 use super::vo::{self, ActiveVo, HalfPlane};
 use super::{Command, ControlInput, ControlOutput, ControlStatus, Controller};
+use crate::math::{self, wrap_angle};
 use crate::scenario::ControllerConfig;
 
 /// Which member of the family.
@@ -116,12 +116,10 @@ pub struct MpcController {
     info: Option<MpcStepInfo>,
 }
 
-/// SplitMix64 finaliser: spreads a seed and a stream constant over all 64 bits.
+/// The seed of RS-AMPC's draws: `seed` xor the stream spread by γ, through SplitMix64's
+/// finaliser.
 fn mix_seed(seed: u64, stream: u64) -> u64 {
-    let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    math::splitmix64_mix(seed ^ stream.wrapping_mul(math::GOLDEN_GAMMA))
 }
 
 impl MpcController {

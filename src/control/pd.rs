@@ -3,6 +3,7 @@
 use nalgebra::Vector3;
 
 use super::{Command, ControlInput, ControlOutput, ControlStatus, Controller};
+use crate::math::wrap_angle;
 use crate::scenario::{ControllerConfig, PlantConfig};
 
 /// τ = Kp (p_ref − p) + Kd (v_ref − v) + D(v_ref), yaw held by a PD on the reference yaw.
@@ -77,16 +78,4 @@ impl Controller for PdController {
             qp_failed: false,
         }
     }
-}
-
-/// Wrap an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut w = a % two_pi;
-    if w > std::f64::consts::PI {
-        w -= two_pi;
-    } else if w <= -std::f64::consts::PI {
-        w += two_pi;
-    }
-    w
 }

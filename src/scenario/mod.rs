@@ -728,13 +728,11 @@ impl Scenario {
     /// A seed for random stream `stream`, item `index`, derived from the scenario seed
     /// (SplitMix64 finaliser: distinct, well-mixed seeds for every robot and purpose).
     pub fn derived_seed(&self, stream: u64, index: u64) -> u64 {
-        let mut z = self
-            .seed
-            .wrapping_add(stream.wrapping_mul(0x9E37_79B9_7F4A_7C15))
-            .wrapping_add(index.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03));
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        crate::math::splitmix64_mix(
+            self.seed
+                .wrapping_add(stream.wrapping_mul(crate::math::GOLDEN_GAMMA))
+                .wrapping_add(index.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03)),
+        )
     }
 
     /// Physics steps per control period (validated to be a whole number ≥ 1).

@@ -21,7 +21,12 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix2, Matrix4, RowVector4, Vector2, Vector4};
 
+use crate::math::wrap_angle_euclid;
 use crate::scenario::FilterConfig;
+
+/// The sensing stage's angle wrap, (−π, π]: [`crate::math::wrap_angle_euclid`] (see there why
+/// sensing keeps that variant), under the name `sensing::wrap_angle` it has always had.
+pub use crate::math::wrap_angle_euclid as wrap_angle;
 
 /// Fixes kept for the course observation.
 const HISTORY_LEN: usize = 64;
@@ -124,16 +129,6 @@ pub struct TrackFilter {
     moving: bool,
     /// Accepted fixes (t, position), newest last.
     history: VecDeque<(f64, Vector2<f64>)>,
-}
-
-/// Wrap an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut w = a.rem_euclid(two_pi);
-    if w > std::f64::consts::PI {
-        w -= two_pi;
-    }
-    w
 }
 
 impl TrackFilter {
@@ -391,14 +386,14 @@ impl TrackFilter {
         }
         self.advance(t_s);
         let r = self.params.heading_sigma_rad.powi(2);
-        let nis = wrap_angle(heading_rad - self.x[3]).powi(2) / (self.p[(3, 3)] + r);
+        let nis = wrap_angle_euclid(heading_rad - self.x[3]).powi(2) / (self.p[(3, 3)] + r);
         self.update_angle(heading_rad, r);
         UpdateOutcome::Accepted { nis }
     }
 
     fn update_angle(&mut self, theta_rad: f64, r: f64) {
         let h = RowVector4::new(0.0, 0.0, 0.0, 1.0);
-        let nu = wrap_angle(theta_rad - self.x[3]);
+        let nu = wrap_angle_euclid(theta_rad - self.x[3]);
         let s = self.p[(3, 3)] + r;
         if s.is_nan() || s <= 0.0 {
             return;
@@ -422,7 +417,7 @@ impl TrackFilter {
                 }
             }
         }
-        self.x[3] = wrap_angle(self.x[3]);
+        self.x[3] = wrap_angle_euclid(self.x[3]);
         self.p = (self.p + self.p.transpose()) * 0.5;
     }
 }
@@ -488,25 +483,6 @@ mod tests {
 
     fn params() -> FilterParams {
         FilterParams::obstacle(&FilterConfig::default())
-    }
-
-    #[test]
-    fn wrap_angle_range() {
-        for a in [
-            -10.0,
-            -std::f64::consts::PI,
-            0.0,
-            3.0,
-            std::f64::consts::PI,
-            7.0,
-        ] {
-            let w = wrap_angle(a);
-            assert!(w > -std::f64::consts::PI - 1e-12 && w <= std::f64::consts::PI + 1e-12);
-            assert!(
-                ((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9
-                    || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9
-            );
-        }
     }
 
     #[test]

@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use super::estimator::wrap_angle;
+use crate::math::wrap_angle_euclid;
 use crate::scenario::NoiseConfig;
 use crate::world::BodyState;
 
@@ -134,7 +134,7 @@ impl NoisySensor {
             self.normal(sg.velocity_mps),
             self.normal(sg.velocity_mps),
         );
-        s.yaw_rad = wrap_angle(s.yaw_rad + self.normal(sg.yaw_rad));
+        s.yaw_rad = wrap_angle_euclid(s.yaw_rad + self.normal(sg.yaw_rad));
         s.yaw_rate_radps += self.normal(sg.yaw_rate_radps);
     }
 }
@@ -147,7 +147,7 @@ fn lerp(a: &BodyState, b: &BodyState, w: f64) -> BodyState {
     BodyState {
         position_m: a.position_m + (b.position_m - a.position_m) * w,
         velocity_mps: a.velocity_mps + (b.velocity_mps - a.velocity_mps) * w,
-        yaw_rad: wrap_angle(a.yaw_rad + wrap_angle(b.yaw_rad - a.yaw_rad) * w),
+        yaw_rad: wrap_angle_euclid(a.yaw_rad + wrap_angle_euclid(b.yaw_rad - a.yaw_rad) * w),
         yaw_rate_radps: a.yaw_rate_radps + (b.yaw_rate_radps - a.yaw_rate_radps) * w,
     }
 }
@@ -195,7 +195,7 @@ mod tests {
                 "{k}: {}",
                 r.position_m.x
             );
-            assert!((wrap_angle(r.yaw_rad - (3.1 + want))).abs() < 1e-12);
+            assert!((wrap_angle_euclid(r.yaw_rad - (3.1 + want))).abs() < 1e-12);
         }
     }
 }

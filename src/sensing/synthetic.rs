@@ -351,7 +351,8 @@ pub fn draw_frame(
     if style.blur {
         acc = blur121(&acc, w as usize, h as usize);
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(style.seed ^ frame.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(style.seed ^ frame.wrapping_mul(crate::math::GOLDEN_GAMMA));
     let mut img = RgbImage::new(w, h);
     for (i, p) in img.pixels_mut().enumerate() {
         let c = acc[i];

@@ -59,6 +59,7 @@ use rapier3d::prelude::{
 };
 
 use crate::hydro::Hydro;
+use crate::math::rotate_z;
 use crate::scenario::{ObstacleShape, PoolBounds, Scenario};
 
 /// Half thickness of the pool's floor and wall cuboids, m.
@@ -274,12 +275,6 @@ fn check_plant(i: usize, r: &crate::scenario::RobotConfig) -> Result<(), WorldEr
 fn yaw_of(rot: &rapier3d::prelude::Rotation) -> f64 {
     let x = *rot * GVec::X;
     f64::from(x.y).atan2(f64::from(x.x))
-}
-
-/// Rotate by `yaw_rad` about +z.
-fn rotate_z(v: &Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
-    let (s, c) = yaw_rad.sin_cos();
-    Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
 }
 
 /// Surface distance (negative when penetrating) and touching, or `None` if parry cannot answer.

@@ -16,20 +16,13 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::math::splitmix64;
 use crate::scenario::{PathConfig, PathEnd, PathKind};
 
 /// Stream constant of the obstacle-speed random draws.
 const SPEED_STREAM: u64 = 0x0b57_ac1e_5eed_0001;
 /// Default period between speed targets, s.
 const DEFAULT_SPEED_PERIOD_S: f64 = 2.0;
-
-/// SplitMix64 finaliser: decorrelates seeds that differ in a few bits.
-fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
 
 /// Why a path cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -145,7 +138,7 @@ impl ObstaclePath {
                 if !(period_s.is_finite() && period_s > 0.0) {
                     return Err(PathError("speed_change_period_s must be > 0".into()));
                 }
-                let stream = mix(seed ^ SPEED_STREAM) ^ mix(index as u64);
+                let stream = splitmix64(seed ^ SPEED_STREAM) ^ splitmix64(index as u64);
                 let mut w = Wander {
                     rng: ChaCha8Rng::seed_from_u64(stream),
                     min_mps: lo,

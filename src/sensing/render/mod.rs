@@ -27,6 +27,7 @@ use nalgebra::{Matrix4, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::math::{splitmix64, GOLDEN_GAMMA};
 use crate::scenario::{CameraConfig, PoolBounds, MARKER_PALETTE_RGB};
 use crate::sensing::CameraModel;
 use mesh::{Instance, MeshSet, Vertex};
@@ -226,14 +227,6 @@ fn srgb_to_linear(c: u8) -> f64 {
 
 fn linear_rgb(rgb: [u8; 3]) -> [f64; 3] {
     rgb.map(srgb_to_linear)
-}
-
-/// splitmix64: mixes a 64-bit seed into a well-spread one.
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
 
 #[repr(C)]
@@ -1241,8 +1234,8 @@ impl Renderer {
             [p.length_m as f32, p.width_m as f32, p.depth_m as f32, 1.0]
         });
         let (a, w) = (cfg.attenuation_per_m, cfg.water_rgb);
-        let noise_seed = mix64(
-            mix64(self.seed ^ NOISE_STREAM) ^ scene.frame_index.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        let noise_seed = splitmix64(
+            splitmix64(self.seed ^ NOISE_STREAM) ^ scene.frame_index.wrapping_mul(GOLDEN_GAMMA),
         );
         let waves = self.waves.map(|wv| {
             let phase = (wv.phase0 + wv.omega * scene.t_s).rem_euclid(std::f64::consts::TAU);
