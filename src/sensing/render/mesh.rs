@@ -1,4 +1,5 @@
-//! Unit meshes (quad, box, dome, sphere, cylinder) and the per-instance data that places them.
+//! Unit meshes (quad, box, dome, sphere, cylinder), the per-instance data that places them, and
+//! their buffers on the GPU.
 
 use bytemuck::{Pod, Zeroable};
 use nalgebra::{Matrix3, Matrix4};
@@ -277,6 +278,79 @@ fn cylinder(segments: u32) -> Builder {
         }
     }
     b
+}
+
+/// The meshes on the GPU: every unit mesh in one vertex and one index buffer, and the instance
+/// buffer a frame's instances are written to.
+pub(crate) struct MeshBuffers {
+    pub vertices: wgpu::Buffer,
+    pub indices: wgpu::Buffer,
+    /// Per `MeshKind`: (first index, index count, base vertex).
+    pub ranges: [(u32, u32, i32); MESH_KINDS],
+    pub instances: wgpu::Buffer,
+    instance_capacity: usize,
+}
+
+impl MeshBuffers {
+    /// Builds the unit meshes ([`MeshSet::build`]) and uploads them, with room for 64 instances.
+    pub fn upload(device: &wgpu::Device, queue: &wgpu::Queue) -> Self {
+        let meshes = MeshSet::build();
+        let buffer_with = |label, bytes: &[u8], usage| {
+            let b = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: (bytes.len() as u64).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT),
+                usage: usage | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            queue.write_buffer(&b, 0, bytes);
+            b
+        };
+        let vertices = buffer_with(
+            "mesh vertices",
+            bytemuck::cast_slice(&meshes.vertices),
+            wgpu::BufferUsages::VERTEX,
+        );
+        let indices = buffer_with(
+            "mesh indices",
+            bytemuck::cast_slice(&meshes.indices),
+            wgpu::BufferUsages::INDEX,
+        );
+        let instance_capacity = 64;
+        let instances = instance_buffer(device, instance_capacity);
+        Self {
+            vertices,
+            indices,
+            ranges: meshes.ranges,
+            instances,
+            instance_capacity,
+        }
+    }
+
+    /// Writes `all` to the instance buffer, first growing it (to a power of two) when they do
+    /// not fit.
+    pub fn write_instances(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        all: &[Instance],
+    ) {
+        if all.len() > self.instance_capacity {
+            self.instance_capacity = all.len().next_power_of_two();
+            self.instances = instance_buffer(device, self.instance_capacity);
+        }
+        if !all.is_empty() {
+            queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(all));
+        }
+    }
+}
+
+fn instance_buffer(device: &wgpu::Device, capacity: usize) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("instances"),
+        size: (capacity * std::mem::size_of::<Instance>()) as u64,
+        usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
 }
 
 #[cfg(test)]

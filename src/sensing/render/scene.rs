@@ -1,18 +1,27 @@
-//! A [`Scene`](super::Scene) as mesh instances: pool floor, walls and deck, robots, obstacles.
+//! What a frame shows ([`Scene`]: the pool, robots and obstacles, with their colours and the
+//! robots' outline as drawn) and how it becomes mesh instances: pool floor, walls and deck,
+//! robots, obstacles.
 
 use nalgebra::{Matrix4, Rotation3, Translation3, Vector3};
-use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, TAU};
 
 use super::mesh::{Instance, Material, MeshKind};
-use super::{linear_rgb, BodyKind, SceneBody, DECK_HEIGHT_M, SHELL_RGB};
-use crate::scenario::PoolBounds;
+use super::textures::linear_rgb;
+use crate::scenario::{PoolBounds, MARKER_PALETTE_RGB};
+
+/// The paint of an obstacle that sets no colour of its own (a black rubber ball), sRGB.
+pub const OBSTACLE_RGB: [u8; 3] = [16, 16, 18];
+/// The robots' shell plastic, sRGB.
+pub const SHELL_RGB: [u8; 3] = [226, 229, 231];
+/// Height of the pool deck above the water surface, m.
+pub const DECK_HEIGHT_M: f64 = 0.1;
 
 /// A robot's water-jet pods, in shell radii: distance of their axes from the centre, their
 /// radius, half-height and the height of their middle (below the centre).
-pub(crate) const POD_RADIAL: f64 = 1.18;
-pub(crate) const POD_RADIUS: f64 = 0.13;
-pub(crate) const POD_HALF_HEIGHT: f64 = 0.17;
-pub(crate) const POD_Z: f64 = -0.5;
+const POD_RADIAL: f64 = 1.18;
+const POD_RADIUS: f64 = 0.13;
+const POD_HALF_HEIGHT: f64 = 0.17;
+const POD_Z: f64 = -0.5;
 
 /// How far the deck reaches beyond the pool, m (past any view from the altitudes we fly).
 const DECK_MARGIN_M: f64 = 200.0;
@@ -20,6 +29,123 @@ const DECK_MARGIN_M: f64 = 200.0;
 const ABYSS_DEPTH_M: f64 = 200.0;
 /// Half-size of that backdrop, m.
 const ABYSS_HALF_SIZE_M: f64 = 1000.0;
+
+/// What a body is, for the way it is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BodyKind {
+    /// A USR: hemispherical shell dome up, four legs in an X, a marker on top.
+    Robot,
+    /// An obstacle: a ball, or an upright cylinder when it has a height.
+    Obstacle,
+}
+
+/// One body in the camera's view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneBody {
+    /// Robot or obstacle.
+    pub kind: BodyKind,
+    /// World position, m: a robot's shell centre (the dome rises `radius_m` above it), an
+    /// obstacle's centre.
+    pub position_m: Vector3<f64>,
+    /// Heading about +z, rad (turns a robot's legs).
+    pub yaw_rad: f64,
+    /// Radius of the drawn shell or obstacle, m (a USR's shell: 0.15).
+    pub radius_m: f64,
+    /// Height of an upright cylinder, m; `None` draws a ball (robots ignore it).
+    pub height_m: Option<f64>,
+    /// sRGB colour: a robot's marker ([`marker_rgb`]), an obstacle's paint ([`OBSTACLE_RGB`]).
+    pub marker_rgb: [u8; 3],
+    /// Radius of a robot's marker seen from above, m: the marker is the cap of the dome inside
+    /// this radius, painted on the shell (obstacles ignore it).
+    pub marker_radius_m: f64,
+}
+
+/// Everything one frame shows.
+#[derive(Debug, Clone, Copy)]
+pub struct Scene<'a> {
+    /// The pool (floor, walls, deck), or `None` for open water.
+    pub pool: Option<PoolBounds>,
+    /// Robots and obstacles.
+    pub bodies: &'a [SceneBody],
+    /// Simulation time, s (animates caustics and surface waves).
+    pub t_s: f64,
+    /// Frame number (seeds the sensor noise).
+    pub frame_index: u64,
+}
+
+/// Points on the outline of a robot as drawn (its dome and the rims of its four water-jet pods,
+/// which reach beyond the shell), for tight label boxes: shell centre `position_m`, heading
+/// `yaw_rad`, shell radius `radius_m`.
+pub fn robot_outline_points(
+    position_m: &Vector3<f64>,
+    yaw_rad: f64,
+    radius_m: f64,
+) -> Vec<Vector3<f64>> {
+    let r = radius_m;
+    let mut pts = Vec::with_capacity(4 * 2 * 24 + 72 * 7);
+    for i in 0..=6 {
+        let lat = FRAC_PI_2 * f64::from(i) / 6.0;
+        for k in 0..72 {
+            let a = TAU * f64::from(k) / 72.0;
+            pts.push(
+                position_m + r * Vector3::new(lat.cos() * a.cos(), lat.cos() * a.sin(), lat.sin()),
+            );
+        }
+    }
+    for leg in 0..4 {
+        let heading = yaw_rad + FRAC_PI_4 + f64::from(leg) * FRAC_PI_2;
+        let axis = position_m
+            + r * Vector3::new(
+                POD_RADIAL * heading.cos(),
+                POD_RADIAL * heading.sin(),
+                POD_Z,
+            );
+        for dz in [-POD_HALF_HEIGHT, POD_HALF_HEIGHT] {
+            for k in 0..24 {
+                let a = TAU * f64::from(k) / 24.0;
+                pts.push(axis + r * Vector3::new(POD_RADIUS * a.cos(), POD_RADIUS * a.sin(), dz));
+            }
+        }
+    }
+    pts
+}
+
+/// The marker colour of robot `robot_index` (0-based), sRGB: yellow and red as in the paper's
+/// pool runs, then colours far from both, from each other and from the water's blues.
+pub fn marker_rgb(robot_index: usize) -> [u8; 3] {
+    MARKER_PALETTE_RGB[robot_index % MARKER_PALETTE_RGB.len()]
+}
+
+/// The pool of the warm-up frame.
+pub(super) const WARM_UP_POOL: PoolBounds = PoolBounds {
+    length_m: 3.3,
+    width_m: 2.2,
+    depth_m: 1.0,
+};
+
+/// The bodies of the warm-up frame: a robot and an obstacle in [`WARM_UP_POOL`].
+pub(super) fn warm_up_bodies() -> [SceneBody; 2] {
+    [
+        SceneBody {
+            kind: BodyKind::Robot,
+            position_m: Vector3::new(1.2, 1.1, -0.4),
+            yaw_rad: 0.0,
+            radius_m: 0.15,
+            height_m: None,
+            marker_rgb: marker_rgb(0),
+            marker_radius_m: 0.086,
+        },
+        SceneBody {
+            kind: BodyKind::Obstacle,
+            position_m: Vector3::new(2.2, 1.1, -0.4),
+            yaw_rad: 0.0,
+            radius_m: 0.15,
+            height_m: None,
+            marker_rgb: OBSTACLE_RGB,
+            marker_radius_m: 0.0,
+        },
+    ]
+}
 
 /// Instances grouped by scene pipeline (`Material::part`), then by mesh in `MeshKind` order.
 #[derive(Debug, Default)]
@@ -197,6 +323,26 @@ pub(crate) fn push_body(batches: &mut Batches, body: &SceneBody) {
                     [0.0; 3],
                     1.0,
                 ),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn markers_start_yellow_then_red_and_stay_distinct() {
+        assert_eq!(marker_rgb(0), [255, 214, 0]);
+        assert_eq!(marker_rgb(1), [226, 28, 36]);
+        for i in 0..MARKER_PALETTE_RGB.len() {
+            for j in 0..i {
+                let (a, b) = (marker_rgb(i), marker_rgb(j));
+                let d: i32 = (0..3)
+                    .map(|c| (i32::from(a[c]) - i32::from(b[c])).abs())
+                    .sum();
+                assert!(d > 80, "markers {i} and {j} too alike");
             }
         }
     }

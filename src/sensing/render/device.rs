@@ -1,4 +1,7 @@
-//! Choosing the GPU adapter: the best hardware first, then Mesa's software rasterizers.
+//! The GPU: choosing the adapter (the best hardware first, then Mesa's software rasterizers),
+//! opening its device, and keeping the errors it reports.
+
+use std::sync::{Arc, Mutex};
 
 use super::RenderError;
 
@@ -106,6 +109,109 @@ fn private_dir() -> Option<std::path::PathBuf> {
     None
 }
 
+/// An open device and what the renderer needs to know about its adapter.
+pub(super) struct Gpu {
+    /// The adapter's name, backend, device type and driver.
+    pub info: wgpu::AdapterInfo,
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    /// The device's errors, kept for the next [`ErrorSink::take`].
+    pub errors: ErrorSink,
+    /// Format of the linear-light scene the lens pass resamples: `Rgba16Float` where the adapter
+    /// can render to it and filter it, else `Rgba8Unorm`.
+    pub linear_format: wgpu::TextureFormat,
+}
+
+impl Gpu {
+    /// Opens the best device on `backends` (see [`open_device`]) and keeps its errors.
+    pub fn open(backends: wgpu::Backends) -> Result<Self, RenderError> {
+        let (adapter, device, queue) = open_device(backends)?;
+        let errors = ErrorSink::install(&device);
+        let info = adapter.get_info();
+        let linear_format = linear_format(&adapter);
+        Ok(Self {
+            info,
+            device,
+            queue,
+            errors,
+            linear_format,
+        })
+    }
+}
+
+/// Picks the adapter and opens its device: best ranked first, the next if one refuses.
+fn open_device(
+    backends: wgpu::Backends,
+) -> Result<(wgpu::Adapter, wgpu::Device, wgpu::Queue), RenderError> {
+    ensure_runtime_dir();
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    desc.backends = backends;
+    let instance = wgpu::Instance::new(desc);
+    let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+    if adapters.is_empty() {
+        return Err(RenderError::NoAdapter {
+            tried: format!("{backends:?}"),
+        });
+    }
+    adapters.sort_by_key(|a| {
+        let info = a.get_info();
+        rank(info.device_type, info.backend)
+    });
+    let mut refusals = Vec::new();
+    for a in adapters {
+        let request = wgpu::DeviceDescriptor {
+            label: Some("shoal camera"),
+            required_limits: a.limits(),
+            ..Default::default()
+        };
+        match pollster::block_on(a.request_device(&request)) {
+            Ok((device, queue)) => return Ok((a, device, queue)),
+            Err(e) => refusals.push(format!("{}: {e}", describe(&a.get_info()))),
+        }
+    }
+    Err(RenderError::Device(refusals.join("; ")))
+}
+
+/// The linear-light scene format `adapter` supports (see [`Gpu::linear_format`]).
+fn linear_format(adapter: &wgpu::Adapter) -> wgpu::TextureFormat {
+    let f = adapter.get_texture_format_features(wgpu::TextureFormat::Rgba16Float);
+    let usage = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING;
+    if f.allowed_usages.contains(usage)
+        && f.flags
+            .contains(wgpu::TextureFormatFeatureFlags::FILTERABLE)
+    {
+        wgpu::TextureFormat::Rgba16Float
+    } else {
+        wgpu::TextureFormat::Rgba8Unorm
+    }
+}
+
+/// The first error the device reported since the last [`ErrorSink::take`] (wgpu's default
+/// handler would panic instead).
+pub(super) struct ErrorSink(Arc<Mutex<Option<String>>>);
+
+impl ErrorSink {
+    /// Routes `device`'s uncaptured errors here, keeping the first.
+    fn install(device: &wgpu::Device) -> Self {
+        let errors = Arc::new(Mutex::new(None::<String>));
+        let sink = errors.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut slot) = sink.lock() {
+                slot.get_or_insert_with(|| e.to_string());
+            }
+        }));
+        Self(errors)
+    }
+
+    /// The kept error as a [`RenderError::Gpu`], if any (and forgets it).
+    pub fn take(&self) -> Result<(), RenderError> {
+        match self.0.lock().ok().and_then(|mut e| e.take()) {
+            Some(e) => Err(RenderError::Gpu(e)),
+            None => Ok(()),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -130,5 +236,14 @@ mod tests {
         let lavapipe = rank(wgpu::DeviceType::Cpu, wgpu::Backend::Vulkan);
         let llvmpipe = rank(wgpu::DeviceType::Cpu, wgpu::Backend::Gl);
         assert!(gpu_gl < lavapipe && lavapipe < llvmpipe);
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn no_adapter_is_an_error_that_says_how_to_fix_it() {
+        // Linux has no Metal adapter: the same path as a machine without any driver.
+        let e = open_device(wgpu::Backends::METAL).map(|_| ()).unwrap_err();
+        assert!(matches!(e, RenderError::NoAdapter { .. }), "{e}");
+        assert!(e.to_string().contains("mesa-vulkan-drivers"), "{e}");
     }
 }
