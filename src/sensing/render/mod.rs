@@ -104,54 +104,19 @@ impl std::fmt::Debug for Renderer {
     }
 }
 
-fn check_config(config: &CameraConfig) -> Result<(), RenderError> {
-    let finite = [
-        config.altitude_m,
-        config.fov_deg,
-        config.rate_hz,
-        config.caustics_strength,
-        config.caustics_scale_m,
-        config.caustics_speed_radps,
-        config.glare_strength,
-        config.sun_elevation_deg,
-        config.sun_azimuth_deg,
-        config.noise_std,
-        config.lens_k1,
-        config.lens_k2,
-        config.jitter_position_m,
-        config.jitter_angle_deg,
-    ]
-    .iter()
-    .chain(&config.attenuation_per_m)
-    .chain(&config.water_rgb)
-    .all(|v| v.is_finite());
-    let problem = if !finite {
-        Some("every camera parameter must be finite")
-    } else if config.width_px == 0 || config.height_px == 0 {
-        Some("width_px and height_px must be ≥ 1")
-    } else if config.altitude_m <= 0.0 {
-        Some("altitude_m must be > 0 (the camera flies above the water)")
-    } else if config.rate_hz <= 0.0 {
-        Some("rate_hz must be > 0")
-    } else if !(config.fov_deg > 0.0 && config.fov_deg < 180.0) {
-        Some("fov_deg must be in (0, 180)")
-    } else if config.attenuation_per_m.iter().any(|&c| c < 0.0)
-        || config.water_rgb.iter().any(|&c| !(0.0..=1.0).contains(&c))
-    {
-        Some("attenuation_per_m must be ≥ 0 and water_rgb in 0…1")
-    } else if config.caustics_strength < 0.0
-        || config.glare_strength < 0.0
-        || config.noise_std < 0.0
-        || config.jitter_position_m < 0.0
-        || config.jitter_angle_deg < 0.0
-    {
-        Some("effect strengths, noise_std and jitter must be ≥ 0")
-    } else if config.caustics_scale_m <= 0.0 {
-        Some("caustics_scale_m must be > 0")
-    } else {
-        None
-    };
-    problem.map_or(Ok(()), |p| Err(RenderError::Config(p.to_string())))
+/// `config`'s first invalid field as an error. The checks are the scenario's own
+/// ([`CameraConfig::validate`], located messages); they run here too so that a config built in
+/// code fails the same way instead of reaching the GPU.
+fn validated(config: &CameraConfig) -> Result<(), RenderError> {
+    let mut issues = Vec::new();
+    config.validate(&mut issues);
+    match issues.first() {
+        Some(issue) => Err(RenderError::Config(format!(
+            "{}: {}",
+            issue.path, issue.message
+        ))),
+        None => Ok(()),
+    }
 }
 
 impl Renderer {
@@ -159,7 +124,7 @@ impl Renderer {
     /// effects `config` turns on) and draws one warm-up frame (shaders compile on the first
     /// draw). `seed` drives every random effect (caustics, waves, noise, jitter).
     pub fn new(config: &CameraConfig, seed: u64) -> Result<Self, RenderError> {
-        check_config(config)?;
+        validated(config)?;
         let gpu = Gpu::open(device::backends_from_env()?)?;
         // The water stream draws the caustic cells first, then the waves.
         let mut water_rng = ChaCha8Rng::seed_from_u64(seed ^ WATER_STREAM);
@@ -211,10 +176,11 @@ impl Renderer {
         camera: &CameraModel,
     ) -> Result<image::RgbImage, RenderError> {
         let (width, height) = (camera.width_px, camera.height_px);
+        // The configured size was validated; a camera of another size must fit the adapter.
         let max = self.device.limits().max_texture_dimension_2d;
-        if width == 0 || height == 0 || width > max || height > max {
+        if width > max || height > max {
             return Err(RenderError::Config(format!(
-                "image {width}×{height} px is outside 1…{max} px on this adapter"
+                "image {width}×{height} px is larger than this adapter's {max} px"
             )));
         }
         if !(camera.focal_px.is_finite() && camera.focal_px > 0.0) {
@@ -296,16 +262,19 @@ mod tests {
             width_px: 0,
             ..CameraConfig::default()
         };
-        assert!(matches!(check_config(&narrow), Err(RenderError::Config(_))));
         let murky = CameraConfig {
             attenuation_per_m: [0.3, f64::NAN, 0.1],
             ..CameraConfig::default()
         };
-        assert!(matches!(check_config(&murky), Err(RenderError::Config(_))));
-        assert!(matches!(
-            Renderer::new(&narrow, 0),
-            Err(RenderError::Config(_))
-        ));
-        assert!(check_config(&CameraConfig::default()).is_ok());
+        for (config, field) in [
+            (narrow, "sensing.camera.width_px"),
+            (murky, "sensing.camera.attenuation_per_m[1]"),
+        ] {
+            match Renderer::new(&config, 0) {
+                Err(RenderError::Config(e)) => assert!(e.contains(field), "{e}"),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+        assert!(validated(&CameraConfig::default()).is_ok());
     }
 }
