@@ -1,0 +1,168 @@
+//! The JSON dump of one step's QP ([`QpDump`], `--dump-qp`): P, A in CSC, q, b, cones, the
+//! solver settings, the solution and the status, so the QP can be re-solved with any solver.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::SupportedConeT;
+use serde::{Deserialize, Serialize};
+
+use super::{decode_dtau, QpForm, QpProblem, QpSolution, QpSolver};
+
+/// A CSC matrix, serializable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CscDump {
+    /// Rows.
+    pub nrows: usize,
+    /// Columns.
+    pub ncols: usize,
+    /// Column pointers (ncols + 1).
+    pub colptr: Vec<usize>,
+    /// Row index of every stored entry.
+    pub rowval: Vec<usize>,
+    /// Value of every stored entry.
+    pub nzval: Vec<f64>,
+}
+
+impl From<&CscMatrix<f64>> for CscDump {
+    fn from(m: &CscMatrix<f64>) -> Self {
+        Self {
+            nrows: m.m,
+            ncols: m.n,
+            colptr: m.colptr.clone(),
+            rowval: m.rowval.clone(),
+            nzval: m.nzval.clone(),
+        }
+    }
+}
+
+/// One cone of a dump: `zero` (equalities) or `nonnegative` (Ax ≤ b) and its dimension.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConeDump {
+    /// `zero` or `nonnegative` (or clarabel's debug name for any other).
+    pub kind: String,
+    /// Rows it covers.
+    pub dim: usize,
+}
+
+/// The solver settings a dump was solved with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SettingsDump {
+    /// Iteration limit.
+    pub max_iter: u32,
+    /// Always false here.
+    pub verbose: bool,
+    /// Always false here (needed for data updates).
+    pub presolve_enable: bool,
+    /// clarabel's gap tolerance (absolute).
+    pub tol_gap_abs: f64,
+    /// clarabel's feasibility tolerance.
+    pub tol_feas: f64,
+}
+
+/// One step's QP as clarabel saw it, and its outcome: serde_json serializable, for inspection
+/// (`min ½xᵀPx + qᵀx, Ax + s = b, s ∈ cones`; P is the upper triangle).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QpDump {
+    /// `condensed` or `sparse`.
+    pub form: QpForm,
+    /// Planned axes.
+    pub dims: usize,
+    /// Prediction horizon Np.
+    pub np: usize,
+    /// Control horizon Nc.
+    pub nc: usize,
+    /// VO half-planes (each Np rows, just before the last row ε ≥ 0).
+    pub n_vo: usize,
+    /// τ_{k−1} per planned axis, N.
+    pub last_force_n: Vec<f64>,
+    /// Upper triangle of P.
+    pub p: CscDump,
+    /// q.
+    pub q: Vec<f64>,
+    /// A.
+    pub a: CscDump,
+    /// b.
+    pub b: Vec<f64>,
+    /// Cones in row order.
+    pub cones: Vec<ConeDump>,
+    /// Settings.
+    pub settings: SettingsDump,
+    /// Primal solution x, when the solver ran.
+    pub solution: Option<Vec<f64>>,
+    /// clarabel's status (`Solved`, `MaxIterations`, …) or the setup error.
+    pub status: String,
+    /// Interior-point iterations.
+    pub iterations: u32,
+}
+
+impl QpDump {
+    /// The solution's Δτ_i per planned axis (`[axis][i]`), N, when there is a solution.
+    pub fn dtau_n(&self) -> Option<Vec<Vec<f64>>> {
+        let x = self.solution.as_ref()?;
+        Some(decode_dtau(
+            self.form,
+            self.dims,
+            self.np,
+            self.nc,
+            &self.last_force_n,
+            x,
+        ))
+    }
+
+    /// The solution's slack ε, m/s, when there is a solution.
+    pub fn slack_mps(&self) -> Option<f64> {
+        self.solution.as_ref()?.last().copied()
+    }
+}
+
+impl QpSolver {
+    /// A dump of `qp` with this solver's settings and `outcome`.
+    pub fn dump(&self, qp: &QpProblem, outcome: &Result<QpSolution, String>) -> QpDump {
+        let settings = self.settings();
+        let cones = qp
+            .cones
+            .iter()
+            .map(|c| match c {
+                SupportedConeT::ZeroConeT(d) => ConeDump {
+                    kind: "zero".to_string(),
+                    dim: *d,
+                },
+                SupportedConeT::NonnegativeConeT(d) => ConeDump {
+                    kind: "nonnegative".to_string(),
+                    dim: *d,
+                },
+                // The MPC builds no other cone; keep the name for completeness.
+                other => ConeDump {
+                    kind: format!("{other:?}"),
+                    dim: 0,
+                },
+            })
+            .collect();
+        let (solution, status, iterations) = match outcome {
+            Ok(s) => (Some(s.x.clone()), s.status.to_string(), s.iterations),
+            Err(e) => (None, e.clone(), 0),
+        };
+        QpDump {
+            form: qp.form,
+            dims: qp.dims,
+            np: qp.np,
+            nc: qp.nc,
+            n_vo: qp.n_vo,
+            last_force_n: qp.last_force_n.clone(),
+            p: CscDump::from(&qp.p),
+            q: qp.q.clone(),
+            a: CscDump::from(&qp.a),
+            b: qp.b.clone(),
+            cones,
+            settings: SettingsDump {
+                max_iter: settings.max_iter,
+                verbose: settings.verbose,
+                presolve_enable: settings.presolve_enable,
+                tol_gap_abs: settings.tol_gap_abs,
+                tol_feas: settings.tol_feas,
+            },
+            solution,
+            status,
+            iterations,
+        }
+    }
+}

@@ -1,0 +1,465 @@
+//! The MPC's quadratic program (eq 13–18, 33) in two forms, and the clarabel wrapper.
+//!
+//! clarabel solves min ½ xᵀPx + qᵀx s.t. Ax + s = b, s ∈ K (P upper-triangular CSC; a
+//! `NonnegativeConeT` row means Ax ≤ b, a `ZeroConeT` row Ax = b). The cost of both forms is
+//! (eq 13–14, one slack ε shared by every soft row)
+//!
+//! J = Σ_{j=1..Np} Σ_axes Q (p_j − p_ref,j)² + Q_v (v_j − v_ref,j)² + Σ_{i<Nc} R Δτ_i² + Λ ε² + λ ε,
+//!
+//! subject to Δτ_min ≤ Δτ_i ≤ Δτ_max and τ_min ≤ τ_i ≤ τ_max for i < Nc (eq 16–18, hard),
+//! n·v_{k+j} ≥ β_j − ε for every VO row (eq 30–32, soft) and ε ≥ 0.
+//!
+//! * **Condensed** (eq 14–15): x = (ΔU, ε), ΔU axis-major (x[a·Nc + i] = Δτ_i on axis a);
+//!   P = 2 blockdiag(Θ_pᵀQΘ_p + Θ_vᵀQ_vΘ_v + R I) is dense per axis; the τ and VO rows are
+//!   dense lower-triangular in ΔU.
+//! * **Sparse**: x = per axis (p_1..p_Np, v_1..v_Np, τ_0..τ_{Nc−1}), then ε; the model is 2·Np
+//!   equality rows per axis; every other row has at most three entries.
+//!
+//! [`QpSolver`] keeps the clarabel solver between steps and only overwrites its data when the
+//! sparsity pattern (and cones) are unchanged (presolve is always off so this is allowed).
+//!
+//! This module holds the problem's types and layout; `assembly` builds both forms, `solver`
+//! wraps clarabel and `dump` writes a step's QP as JSON ([`QpDump`]).
+
+mod assembly;
+mod dump;
+mod solver;
+
+pub use dump::{ConeDump, CscDump, QpDump, SettingsDump};
+pub use solver::{QpSolution, QpSolver, SolverOptions};
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::SupportedConeT;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::model::Prediction;
+
+/// Which QP formulation the MPC controllers hand to clarabel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum QpForm {
+    /// Condensed while its dense part is small, dims·Nc·(n_vo·Np + Nc) ≤ 700 entries, else
+    /// sparse: the faster of the two on either side in `benches/mpc.rs` (the default).
+    #[default]
+    Auto,
+    /// Variables Δτ over Nc (and ε): dense Hessian Θᵀ Q Θ + R (eq 14).
+    Condensed,
+    /// Variables positions, velocities and forces over the horizon (and ε) tied by the model
+    /// as equality constraints: larger but sparse.
+    Sparse,
+}
+
+impl QpForm {
+    /// The concrete form for a QP of `dims` axes, horizons `np`/`nc` and `n_vo` VO
+    /// half-planes (`Auto` resolved).
+    pub fn resolve(self, dims: usize, np: usize, nc: usize, n_vo: usize) -> QpForm {
+        match self {
+            QpForm::Auto if dims * nc * (n_vo * np + nc) <= 700 => QpForm::Condensed,
+            QpForm::Auto => QpForm::Sparse,
+            f => f,
+        }
+    }
+}
+
+/// A soft velocity half-plane over the horizon: n·v_{k+j} ≥ bound_j − ε, j = 1..=Np (eq 30–32).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoRow {
+    /// Unit normal n in the world frame (unplanned axes ignored).
+    pub normal: Vector3<f64>,
+    /// β_j for j = 1..=Np, m/s (absolute velocity: n·v_obs is already added).
+    pub bound_mps: Vec<f64>,
+}
+
+/// Cost weights of one QP, per world axis (only the planned axes are read).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpWeights {
+    /// Position weight Q (possibly adaptive), 1/m².
+    pub q_position_pm2: [f64; 3],
+    /// Velocity weight Q_v, s²/m².
+    pub q_velocity_s2pm2: [f64; 3],
+    /// Δτ weight R, 1/N².
+    pub r_dtau_pn2: [f64; 3],
+    /// Quadratic slack penalty Λ, s²/m².
+    pub slack_quadratic_s2pm2: f64,
+    /// Linear slack penalty λ, s/m.
+    pub slack_linear_spm: f64,
+}
+
+/// Input bounds, per world axis, N (eq 16–18).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct QpBounds {
+    /// Δτ lower bound, N.
+    pub dtau_min_n: [f64; 3],
+    /// Δτ upper bound, N.
+    pub dtau_max_n: [f64; 3],
+    /// τ lower bound, N.
+    pub tau_min_n: [f64; 3],
+    /// τ upper bound, N.
+    pub tau_max_n: [f64; 3],
+}
+
+/// Everything one QP is built from.
+#[derive(Debug, Clone, Copy)]
+pub struct QpSpec<'a> {
+    /// The condensed prediction (also gives ξ₀ and the model to the sparse form).
+    pub prediction: &'a Prediction,
+    /// Reference positions at k+1..=k+Np, m.
+    pub reference_position_m: &'a [Vector3<f64>],
+    /// Reference velocities at k+1..=k+Np, m/s.
+    pub reference_velocity_mps: &'a [Vector3<f64>],
+    /// Cost weights.
+    pub weights: &'a QpWeights,
+    /// Input bounds.
+    pub bounds: &'a QpBounds,
+    /// Soft VO rows.
+    pub vo_rows: &'a [VoRow],
+}
+
+/// One assembled QP in clarabel's form (buffers are reused between steps).
+#[derive(Debug, Clone)]
+pub struct QpProblem {
+    /// The formulation (never `Auto`: resolved at assembly).
+    pub form: QpForm,
+    /// Planned axes.
+    pub dims: usize,
+    /// Prediction horizon.
+    pub np: usize,
+    /// Control horizon.
+    pub nc: usize,
+    /// Number of VO half-planes (each Np rows).
+    pub n_vo: usize,
+    /// τ_{k−1} per planned axis, N (the sparse form needs it to recover Δτ_0).
+    pub last_force_n: Vec<f64>,
+    /// Upper triangle of P.
+    pub p: CscMatrix<f64>,
+    /// Linear cost q.
+    pub q: Vec<f64>,
+    /// Constraint matrix A.
+    pub a: CscMatrix<f64>,
+    /// Right-hand side b.
+    pub b: Vec<f64>,
+    /// Cones of the rows of A, in order.
+    pub cones: Vec<SupportedConeT<f64>>,
+}
+
+/// The part of a QP solution the controller uses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpPlan {
+    /// Δτ_i, i < Nc, world vectors (unplanned axes zero), N.
+    pub dtau_n: Vec<Vector3<f64>>,
+    /// The slack ε, m/s.
+    pub slack_mps: f64,
+}
+
+impl Default for QpProblem {
+    fn default() -> Self {
+        Self {
+            form: QpForm::Condensed,
+            dims: 0,
+            np: 0,
+            nc: 0,
+            n_vo: 0,
+            last_force_n: Vec::new(),
+            p: CscMatrix::zeros((0, 0)),
+            q: Vec::new(),
+            a: CscMatrix::zeros((0, 0)),
+            b: Vec::new(),
+            cones: Vec::new(),
+        }
+    }
+}
+
+impl QpProblem {
+    /// Number of variables.
+    pub fn n(&self) -> usize {
+        self.q.len()
+    }
+
+    /// Number of constraint rows.
+    pub fn m(&self) -> usize {
+        self.b.len()
+    }
+
+    /// Index of ε in x.
+    pub fn slack_index(&self) -> usize {
+        self.q.len().saturating_sub(1)
+    }
+
+    /// Index of the first VO row in A.
+    pub fn first_vo_row(&self) -> usize {
+        self.m().saturating_sub(1 + self.n_vo * self.np)
+    }
+
+    /// True when every entry of P, q, A, b is finite.
+    pub fn is_finite(&self) -> bool {
+        self.p.nzval.iter().all(|v| v.is_finite())
+            && self.q.iter().all(|v| v.is_finite())
+            && self.a.nzval.iter().all(|v| v.is_finite())
+            && self.b.iter().all(|v| v.is_finite())
+    }
+
+    /// The Δτ plan and ε from a solution `x` of this problem.
+    pub fn plan(&self, x: &[f64]) -> QpPlan {
+        let per_axis = decode_dtau(
+            self.form,
+            self.dims,
+            self.np,
+            self.nc,
+            &self.last_force_n,
+            x,
+        );
+        let mut dtau_n = vec![Vector3::zeros(); self.nc];
+        for (a, seq) in per_axis.iter().enumerate() {
+            for (i, d) in seq.iter().enumerate() {
+                dtau_n[i][a] = *d;
+            }
+        }
+        QpPlan {
+            dtau_n,
+            slack_mps: x.get(self.slack_index()).copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// Δτ_i per planned axis (`[axis][i]`) from a solution `x` of the given layout.
+fn decode_dtau(
+    form: QpForm,
+    dims: usize,
+    np: usize,
+    nc: usize,
+    last_force_n: &[f64],
+    x: &[f64],
+) -> Vec<Vec<f64>> {
+    let at = |k: usize| x.get(k).copied().unwrap_or(0.0);
+    (0..dims)
+        .map(|a| match form {
+            QpForm::Condensed => (0..nc).map(|i| at(a * nc + i)).collect(),
+            // A problem's form is resolved; `Auto` here would be a sparse one.
+            QpForm::Sparse | QpForm::Auto => {
+                let nb = 2 * np + nc;
+                let mut prev = last_force_n.get(a).copied().unwrap_or(0.0);
+                (0..nc)
+                    .map(|i| {
+                        let tau = at(a * nb + 2 * np + i);
+                        let d = tau - prev;
+                        prev = tau;
+                        d
+                    })
+                    .collect()
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::model::ModelParams;
+    use clarabel::algebra::TriangularMatrixChecks;
+
+    fn params() -> ModelParams {
+        ModelParams {
+            mass_kg: [6.5; 3],
+            linear_damping_nspm: [2.0, 2.0, 3.0],
+            quadratic_damping_ns2pm2: [18.0, 18.0, 30.0],
+        }
+    }
+
+    fn weights() -> QpWeights {
+        QpWeights {
+            q_position_pm2: [10.0, 7.0, 5.0],
+            q_velocity_s2pm2: [1.0, 0.5, 0.0],
+            r_dtau_pn2: [2.0, 1.0, 3.0],
+            slack_quadratic_s2pm2: 1e4,
+            slack_linear_spm: 1e3,
+        }
+    }
+
+    fn bounds() -> QpBounds {
+        QpBounds {
+            dtau_min_n: [-0.3; 3],
+            dtau_max_n: [0.3; 3],
+            tau_min_n: [-1.5; 3],
+            tau_max_n: [1.5; 3],
+        }
+    }
+
+    fn setup(
+        dims: usize,
+        np: usize,
+        nc: usize,
+    ) -> (Prediction, Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let pred = Prediction::new(
+            &params(),
+            dims,
+            &Vector3::new(0.1, -0.2, -0.5),
+            &Vector3::new(0.05, -0.02, 0.01),
+            &Vector3::new(0.2, -0.4, 0.1),
+            0.1,
+            np,
+            nc,
+        );
+        let rp: Vec<_> = (1..=np)
+            .map(|j| Vector3::new(1.0 + 0.01 * j as f64, 0.5, -0.3))
+            .collect();
+        let rv = vec![Vector3::new(0.1, 0.0, 0.0); np];
+        (pred, rp, rv)
+    }
+
+    /// The objective ½xᵀPx + qᵀx with P given by its upper triangle.
+    fn objective(qp: &QpProblem, x: &[f64]) -> f64 {
+        let mut v = 0.0;
+        for c in 0..qp.p.n {
+            for k in qp.p.colptr[c]..qp.p.colptr[c + 1] {
+                let r = qp.p.rowval[k];
+                let term = qp.p.nzval[k] * x[r] * x[c];
+                v += if r == c { 0.5 * term } else { term };
+            }
+        }
+        v + qp.q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+    }
+
+    /// The true cost J of a Δτ plan through the model (no constant dropped).
+    fn true_cost(
+        pred: &Prediction,
+        rp: &[Vector3<f64>],
+        rv: &[Vector3<f64>],
+        plan: &QpPlan,
+    ) -> f64 {
+        let w = weights();
+        let mut j_cost = 0.0;
+        for (a, ax) in pred.axes.iter().enumerate() {
+            let du: Vec<f64> = plan.dtau_n.iter().map(|d| d[a]).collect();
+            let (p, v) = ax.simulate(&du);
+            for j in 0..ax.np() {
+                j_cost += w.q_position_pm2[a] * (p[j] - rp[j][a]).powi(2)
+                    + w.q_velocity_s2pm2[a] * (v[j] - rv[j][a]).powi(2);
+            }
+            j_cost += du.iter().map(|d| w.r_dtau_pn2[a] * d * d).sum::<f64>();
+        }
+        j_cost
+    }
+
+    #[test]
+    fn both_forms_agree_and_respect_bounds() {
+        for (dims, np, nc) in [(2, 20, 10), (3, 12, 12), (2, 8, 3)] {
+            let (pred, rp, rv) = setup(dims, np, nc);
+            let vo = vec![VoRow {
+                normal: Vector3::new(0.6, -0.8, 0.0),
+                bound_mps: vec![0.03; np],
+            }];
+            let w = weights();
+            let b = bounds();
+            let spec = QpSpec {
+                prediction: &pred,
+                reference_position_m: &rp,
+                reference_velocity_mps: &rv,
+                weights: &w,
+                bounds: &b,
+                vo_rows: &vo,
+            };
+            let last = Vector3::new(0.2, -0.4, 0.1);
+            let mut plans = Vec::new();
+            for form in [QpForm::Condensed, QpForm::Sparse] {
+                let mut qp = QpProblem::default();
+                qp.assemble(form, &spec);
+                assert!(qp.p.check_format().is_ok());
+                assert!(qp.a.check_format().is_ok());
+                assert!(qp.p.is_triu());
+                let mut solver = QpSolver::new(SolverOptions::default());
+                let sol = solver.solve(&qp).unwrap();
+                assert!(sol.is_usable(), "{form:?}: {:?}", sol.status);
+                assert!(objective(&qp, &sol.x).is_finite());
+                let plan = qp.plan(&sol.x);
+                let mut tau = last;
+                for d in &plan.dtau_n {
+                    tau += d;
+                    for a in 0..dims {
+                        assert!(d[a] >= b.dtau_min_n[a] - 1e-6 && d[a] <= b.dtau_max_n[a] + 1e-6);
+                        assert!(tau[a] >= b.tau_min_n[a] - 1e-6 && tau[a] <= b.tau_max_n[a] + 1e-6);
+                    }
+                }
+                plans.push(plan);
+            }
+            let (c0, c1) = (
+                true_cost(&pred, &rp, &rv, &plans[0]),
+                true_cost(&pred, &rp, &rv, &plans[1]),
+            );
+            assert!((c0 - c1).abs() <= 1e-5 * (1.0 + c0.abs()), "{c0} vs {c1}");
+            for (d0, d1) in plans[0].dtau_n.iter().zip(&plans[1].dtau_n) {
+                // Gap tolerance 1e-6: a force near an active bound sits ~1e-4 N inside it.
+                assert!((d0 - d1).norm() < 1e-3, "{d0:?} vs {d1:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn reuse_updates_and_matches_a_fresh_solve() {
+        let (pred, rp, rv) = setup(2, 20, 10);
+        let w = weights();
+        let b = bounds();
+        let mut kept = QpSolver::new(SolverOptions::default());
+        for form in [QpForm::Sparse, QpForm::Condensed] {
+            for shift in [0.0, 0.3, -0.2] {
+                let rp2: Vec<_> = rp
+                    .iter()
+                    .map(|p| p + Vector3::new(shift, -shift, 0.0))
+                    .collect();
+                let spec = QpSpec {
+                    prediction: &pred,
+                    reference_position_m: &rp2,
+                    reference_velocity_mps: &rv,
+                    weights: &w,
+                    bounds: &b,
+                    vo_rows: &[],
+                };
+                let mut qp = QpProblem::default();
+                qp.assemble(form, &spec);
+                let a = kept.solve(&qp).unwrap();
+                let fresh = QpSolver::new(SolverOptions {
+                    reuse: false,
+                    ..Default::default()
+                })
+                .solve(&qp)
+                .unwrap();
+                assert!(a.is_usable() && fresh.is_usable());
+                for (x, y) in a.x.iter().zip(&fresh.x) {
+                    assert!((x - y).abs() < 1e-5, "{x} vs {y}");
+                }
+            }
+        }
+        assert_eq!(kept.setups, 2);
+        assert_eq!(kept.updates, 4);
+    }
+
+    #[test]
+    fn max_iter_one_is_not_usable_and_dump_serializes() {
+        let (pred, rp, rv) = setup(2, 20, 10);
+        let w = weights();
+        let b = bounds();
+        let spec = QpSpec {
+            prediction: &pred,
+            reference_position_m: &rp,
+            reference_velocity_mps: &rv,
+            weights: &w,
+            bounds: &b,
+            vo_rows: &[],
+        };
+        let mut qp = QpProblem::default();
+        qp.assemble(QpForm::Condensed, &spec);
+        let mut solver = QpSolver::new(SolverOptions {
+            max_iter: 1,
+            reuse: true,
+        });
+        let out = solver.solve(&qp);
+        let sol = out.as_ref().unwrap();
+        assert!(!sol.is_usable());
+        let dump = solver.dump(&qp, &out);
+        let text = serde_json::to_string(&dump).unwrap();
+        let back: QpDump = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.status, "MaxIterations");
+        assert_eq!(back.a.nzval.len(), qp.a.nzval.len());
+        assert!(!back.settings.verbose && !back.settings.presolve_enable);
+    }
+}
