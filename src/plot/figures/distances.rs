@@ -1,17 +1,10 @@
 //! Fig 10b, 15, 18: centre distances of every robot–obstacle and robot–robot pair.
 
-use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::panels::{hline, panels, Line};
 use super::{robot_color, SERIES_W};
 use crate::plot::data::RunData;
-use crate::plot::Figure;
-
-/// Fig 10b, 15, 18: distances between robot–obstacle and robot–robot pairs.
-pub(crate) struct Distances<'a> {
-    pub data: &'a RunData,
-}
 
 /// One line per pair: a robot–obstacle pair in the robot's colour (solid for the robot's first
 /// obstacle, dashed and darker for the others), robot–robot pairs in the colours after the
@@ -58,20 +51,18 @@ pub(super) fn pair_distance_lines(data: &RunData, width: u32) -> Vec<(String, Li
         .collect()
 }
 
-impl Figure for Distances<'_> {
-    fn name(&self) -> String {
-        "distances".to_string()
+figure! {
+    /// Fig 10b, 15, 18: distances between robot–obstacle and robot–robot pairs.
+    pub(crate) struct Distances<'a> {
+        data: &'a RunData,
     }
-    fn caption(&self) -> String {
+    name: "distances",
+    size: (SERIES_W, 520),
+    caption: |_| {
         "Centre distances of every robot–obstacle and robot–robot pair; dashed: the sum of the \
          avoidance radii (the safe distance), dotted grey: the sum of the collider radii (contact)."
-            .to_string()
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (SERIES_W, 520)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let data = self.data;
+    },
+    draw: |data, root| {
         let tr = data.time_range_s();
         let mut lines = Vec::new();
         // One reference line per distinct sum, not one per pair (they repeat).
@@ -105,5 +96,5 @@ impl Figure for Distances<'_> {
             tr,
             vec![("distance (m)".to_string(), lines)],
         )
-    }
+    },
 }

@@ -1,53 +1,41 @@
 //! Fig 16, 19: control inputs τ and increments Δτ per axis, with their bounds.
 
-use plotters::coord::Shift;
-use plotters::prelude::*;
-
 use super::panels::axis_panels;
 use super::{SERIES_H, SERIES_W};
 use crate::plot::data::RunData;
-use crate::plot::Figure;
 
-/// Fig 16, 19: control inputs τ per axis with their bounds.
-pub(crate) struct Inputs<'a> {
-    pub data: &'a RunData,
-}
-
-impl Figure for Inputs<'_> {
-    fn name(&self) -> String {
-        "control_inputs".to_string()
+figure! {
+    /// Fig 16, 19: control inputs τ per axis with their bounds.
+    pub(crate) struct Inputs<'a> {
+        data: &'a RunData,
     }
-    fn caption(&self) -> String {
+    name: "control_inputs",
+    size: (SERIES_W, SERIES_H),
+    caption: |_| {
         "Commanded forces τ per axis and robot; dashed: the controller's bounds τ_min, τ_max."
-            .to_string()
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (SERIES_W, SERIES_H)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let c = &self.data.scenario.controller;
+    },
+    draw: |data, root| {
+        let c = &data.scenario.controller;
         axis_panels(
             root,
-            self.data,
+            data,
             "control inputs",
             ("τ", "N"),
             Some((&c.tau_min_n, &c.tau_max_n)),
             |s, i, a| s[i].force_n.map(|f| f[a]),
         )
-    }
+    },
 }
 
-/// Fig 16, 19: control increments Δτ per axis with their bounds.
-pub(crate) struct Increments<'a> {
-    pub data: &'a RunData,
-}
-
-impl Figure for Increments<'_> {
-    fn name(&self) -> String {
-        "control_increments".to_string()
+figure! {
+    /// Fig 16, 19: control increments Δτ per axis with their bounds.
+    pub(crate) struct Increments<'a> {
+        data: &'a RunData,
     }
-    fn caption(&self) -> String {
-        let every = self.data.scenario.outputs.trajectory_every.max(1);
+    name: "control_increments",
+    size: (SERIES_W, SERIES_H),
+    caption: |data| {
+        let every = data.scenario.outputs.trajectory_every.max(1);
         let note = if every > 1 {
             format!(" (rows are {every} control steps apart, so Δτ spans {every} steps)")
         } else {
@@ -57,15 +45,12 @@ impl Figure for Increments<'_> {
             "Increments Δτ between consecutive trajectory rows per axis and robot{note}; dashed: \
              the bounds Δτ_min, Δτ_max."
         )
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (SERIES_W, SERIES_H)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let c = &self.data.scenario.controller;
+    },
+    draw: |data, root| {
+        let c = &data.scenario.controller;
         axis_panels(
             root,
-            self.data,
+            data,
             "control increments",
             ("Δτ", "N"),
             Some((&c.dtau_min_n, &c.dtau_max_n)),
@@ -79,5 +64,5 @@ impl Figure for Increments<'_> {
                 }
             },
         )
-    }
+    },
 }

@@ -4,6 +4,49 @@
 //! This module holds what they share: the palette, the plan-view helpers (extent, chart, shapes,
 //! legend); `panels` the stacked time-series panels.
 
+/// Declares a figure over borrowed data: its struct (one field) and its [`Figure`] impl, with
+/// `name` the file stem under `plots/`, `size` its size in pixels, and `caption` and `draw`
+/// written like closures over the field's value (`draw` also gets the drawing area).
+///
+/// [`Figure`]: crate::plot::Figure
+macro_rules! figure {
+    (
+        $(#[$doc:meta])*
+        $vis:vis struct $name:ident<'a> {
+            $field:ident: &'a $ty:ty $(,)?
+        }
+        name: $stem:literal,
+        size: $size:expr,
+        caption: |$cap:pat_param| $caption:expr,
+        draw: |$arg:pat_param, $root:ident| $draw:block $(,)?
+    ) => {
+        $(#[$doc])*
+        $vis struct $name<'a> {
+            pub $field: &'a $ty,
+        }
+
+        impl $crate::plot::Figure for $name<'_> {
+            fn name(&self) -> String {
+                $stem.to_string()
+            }
+            fn caption(&self) -> String {
+                let $cap = self.$field;
+                String::from($caption)
+            }
+            fn size_px(&self) -> (u32, u32) {
+                $size
+            }
+            fn draw<DB: ::plotters::prelude::DrawingBackend>(
+                &self,
+                $root: &::plotters::prelude::DrawingArea<DB, ::plotters::coord::Shift>,
+            ) -> Result<(), String> {
+                let $arg = self.$field;
+                $draw
+            }
+        }
+    };
+}
+
 mod currents;
 mod distances;
 mod inputs;

@@ -1,6 +1,5 @@
 //! Fig 11–12, 14, 17, 20: the plan view of a run.
 
-use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{
@@ -9,28 +8,21 @@ use super::{
     PlanChart, PLAN_H, PLAN_W,
 };
 use crate::plot::data::{RunData, Track};
-use crate::plot::{DrawCtx, Figure, FONT};
+use crate::plot::{DrawCtx, FONT};
 
-/// Fig 11–12, 14, 17, 20: the plan view.
-pub(crate) struct TopDown<'a> {
-    pub data: &'a RunData,
-}
-
-impl Figure for TopDown<'_> {
-    fn name(&self) -> String {
-        "trajectories".to_string()
+figure! {
+    /// Fig 11–12, 14, 17, 20: the plan view.
+    pub(crate) struct TopDown<'a> {
+        data: &'a RunData,
     }
-    fn caption(&self) -> String {
+    name: "trajectories",
+    size: (PLAN_W, PLAN_H),
+    caption: |_| {
         "Top-down view: desired (dashed) and actual (solid) paths, obstacle paths, bodies at a few \
          instants with their collider discs, avoidance radii (dashed circles), velocity arrows \
          and formation links (grey)."
-            .to_string()
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (PLAN_W, PLAN_H)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let data = self.data;
+    },
+    draw: |data, root| {
         let (x0, x1, y0, y1) = equal_aspect(
             plan_extent(data),
             f64::from(PLAN_W - 100),
@@ -119,7 +111,7 @@ impl Figure for TopDown<'_> {
             }
         }
         draw_legend(&mut chart, 13)
-    }
+    },
 }
 
 /// Draw body `t` at sample `k` onto a plan chart: collider disc, avoidance circle, velocity arrow.

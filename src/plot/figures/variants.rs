@@ -11,7 +11,7 @@ use super::{
     plan_extent, plan_points, variant_color, Ink, PLAN_H, PLAN_W, SERIES_H, SERIES_W,
 };
 use crate::plot::data::{RunData, Sample};
-use crate::plot::{DrawCtx, Figure};
+use crate::plot::DrawCtx;
 
 /// The base scenario's name (a variant's scenario is named `<base>-<variant>`).
 fn base_name(runs: &[(String, RunData)]) -> String {
@@ -24,36 +24,30 @@ fn base_name(runs: &[(String, RunData)]) -> String {
     })
 }
 
-/// Overlay of the variants' plan views.
-pub(crate) struct VariantsTopDown<'a> {
-    pub runs: &'a [(String, RunData)],
-}
-
-impl Figure for VariantsTopDown<'_> {
-    fn name(&self) -> String {
-        "variants_trajectories".to_string()
+figure! {
+    /// Overlay of the variants' plan views.
+    pub(crate) struct VariantsTopDown<'a> {
+        runs: &'a [(String, RunData)],
     }
-    fn caption(&self) -> String {
+    name: "variants_trajectories",
+    size: (PLAN_W, PLAN_H),
+    caption: |_| {
         "Variants overlaid (top view): one colour per variant, robots solid, obstacles thin, the \
          desired paths dashed black."
-            .to_string()
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (PLAN_W, PLAN_H)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let Some((_, first)) = self.runs.first() else {
+    },
+    draw: |runs, root| {
+        let Some((_, first)) = runs.first() else {
             return Ok(());
         };
         let mut e = plan_extent(first);
-        for (_, d) in self.runs {
+        for (_, d) in runs {
             let f = plan_extent(d);
             e = (e.0.min(f.0), e.1.max(f.1), e.2.min(f.2), e.3.max(f.3));
         }
         let (x0, x1, y0, y1) = equal_aspect(e, f64::from(PLAN_W - 100), f64::from(PLAN_H - 120));
         let mut chart = plan_chart(
             root,
-            format!("{}: variants (top view)", base_name(self.runs)),
+            format!("{}: variants (top view)", base_name(runs)),
             (x0, x1, y0, y1),
         )?;
         draw_pool_wall(&mut chart, first, 3)?;
@@ -62,7 +56,7 @@ impl Figure for VariantsTopDown<'_> {
                 .draw_series(DashedLineSeries::new(path, 8, 5, BLACK.stroke_width(1)))
                 .d()?;
         }
-        for (k, (name, d)) in self.runs.iter().enumerate() {
+        for (k, (name, d)) in runs.iter().enumerate() {
             let c = variant_color(k);
             for (j, t) in d.tracks.iter().enumerate() {
                 let pts = plan_points(&t.samples);
@@ -89,12 +83,7 @@ impl Figure for VariantsTopDown<'_> {
             }
         }
         draw_legend(&mut chart, 14)
-    }
-}
-
-/// Overlay of the variants' minimum pair distances.
-pub(crate) struct VariantsDistances<'a> {
-    pub runs: &'a [(String, RunData)],
+    },
 }
 
 fn runs_time_range(runs: &[(String, RunData)]) -> (f64, f64) {
@@ -105,21 +94,20 @@ fn runs_time_range(runs: &[(String, RunData)]) -> (f64, f64) {
         })
 }
 
-impl Figure for VariantsDistances<'_> {
-    fn name(&self) -> String {
-        "variants_distances".to_string()
+figure! {
+    /// Overlay of the variants' minimum pair distances.
+    pub(crate) struct VariantsDistances<'a> {
+        runs: &'a [(String, RunData)],
     }
-    fn caption(&self) -> String {
+    name: "variants_distances",
+    size: (SERIES_W, SERIES_H),
+    caption: |_| {
         "Variants overlaid: the distance of every pair (one colour per variant, one panel per \
          pair); dashed: the safe distance (sum of avoidance radii)."
-            .to_string()
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (SERIES_W, SERIES_H)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let tr = runs_time_range(self.runs);
-        let Some((_, first)) = self.runs.first() else {
+    },
+    draw: |runs, root| {
+        let tr = runs_time_range(runs);
+        let Some((_, first)) = runs.first() else {
             return Ok(());
         };
         let names: Vec<String> = pair_distance_lines(first, 2)
@@ -131,7 +119,7 @@ impl Figure for VariantsDistances<'_> {
         for (pi, pname) in names.iter().enumerate() {
             let mut lines = Vec::new();
             let mut safe = None;
-            for (k, (vname, d)) in self.runs.iter().enumerate() {
+            for (k, (vname, d)) in runs.iter().enumerate() {
                 if let Some((_, mut l, s, _)) = pair_distance_lines(d, 2).into_iter().nth(pi) {
                     l.color = variant_color(k);
                     l.dashed = false;
@@ -147,59 +135,47 @@ impl Figure for VariantsDistances<'_> {
         }
         panels(
             root,
-            &format!("{}: variants, pair distances", base_name(self.runs)),
+            &format!("{}: variants, pair distances", base_name(runs)),
             tr,
             p,
         )
-    }
+    },
 }
 
-/// Overlay of the variants' tracking-error norms per robot.
-pub(crate) struct VariantsTracking<'a> {
-    pub runs: &'a [(String, RunData)],
-}
-
-impl Figure for VariantsTracking<'_> {
-    fn name(&self) -> String {
-        "variants_tracking_errors".to_string()
+figure! {
+    /// Overlay of the variants' tracking-error norms per robot.
+    pub(crate) struct VariantsTracking<'a> {
+        runs: &'a [(String, RunData)],
     }
-    fn caption(&self) -> String {
+    name: "variants_tracking_errors",
+    size: (SERIES_W, SERIES_H),
+    caption: |_| {
         "Variants overlaid: tracking-error norm |p − p_ref| per robot (one panel per robot, one \
          colour per variant)."
-            .to_string()
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (SERIES_W, SERIES_H)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        variant_robot_panels(self.runs, root, "tracking error", "|e| (m)", |s| {
+    },
+    draw: |runs, root| {
+        variant_robot_panels(runs, root, "tracking error", "|e| (m)", |s| {
             s.reference_m.map(|r| (s.position_m - r).norm())
         })
-    }
+    },
 }
 
-/// Overlay of the variants' control-input norms per robot.
-pub(crate) struct VariantsInputs<'a> {
-    pub runs: &'a [(String, RunData)],
-}
-
-impl Figure for VariantsInputs<'_> {
-    fn name(&self) -> String {
-        "variants_control_inputs".to_string()
+figure! {
+    /// Overlay of the variants' control-input norms per robot.
+    pub(crate) struct VariantsInputs<'a> {
+        runs: &'a [(String, RunData)],
     }
-    fn caption(&self) -> String {
+    name: "variants_control_inputs",
+    size: (SERIES_W, SERIES_H),
+    caption: |_| {
         "Variants overlaid: commanded-force norm |τ| per robot (one panel per robot, one colour \
          per variant)."
-            .to_string()
-    }
-    fn size_px(&self) -> (u32, u32) {
-        (SERIES_W, SERIES_H)
-    }
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        variant_robot_panels(self.runs, root, "control inputs", "|τ| (N)", |s| {
+    },
+    draw: |runs, root| {
+        variant_robot_panels(runs, root, "control inputs", "|τ| (N)", |s| {
             s.force_n.map(|f| f.norm())
         })
-    }
+    },
 }
 
 fn variant_robot_panels<DB: DrawingBackend>(
