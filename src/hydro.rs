@@ -77,14 +77,6 @@ impl Hydro {
         self.buoyancy_n() - self.weight_n()
     }
 
-    /// Explicit damping force −D_l v_r − D_nl |v_r| v_r in the body frame, N (for reference and plots).
-    pub fn damping_force_body_n(&self, v_rel_body_mps: &Vector3<f64>) -> Vector3<f64> {
-        Vector3::from_fn(|k, _| {
-            let v = v_rel_body_mps[k];
-            -(self.linear_damping_nspm[k] + self.quadratic_damping_ns2pm2[k] * v.abs()) * v
-        })
-    }
-
     /// Implicit damping force in the body frame, N, for one step of `dt_s`.
     ///
     /// `v_body_mps`: the body velocity now; `current_body_mps`: the water velocity; `force_body_n`:

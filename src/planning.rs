@@ -115,21 +115,6 @@ impl PathReference {
         let dir = (b - a) / len;
         (a + dir * (s - self.arc_m[seg]), dir * self.speed_mps)
     }
-
-    /// The reference at t, t + T, …, t + np·T.
-    pub fn horizon(&self, t_s: f64, period_s: f64, np: usize) -> ReferenceHorizon {
-        let mut h = ReferenceHorizon {
-            position_m: Vec::with_capacity(np + 1),
-            velocity_mps: Vec::with_capacity(np + 1),
-            yaw_rad: self.yaw_rad,
-        };
-        for k in 0..=np {
-            let (p, v) = self.sample(t_s + k as f64 * period_s);
-            h.position_m.push(p);
-            h.velocity_mps.push(v);
-        }
-        h
-    }
 }
 
 /// The centre trajectory P_VS(t) of a virtual structure.
@@ -485,7 +470,7 @@ mod tests {
 
     #[test]
     fn horizon_samples_every_period() {
-        let h = line().horizon(0.0, 0.1, 20);
+        let h = Reference::Path(line()).horizon(0.0, 0.1, 20);
         assert_eq!(h.position_m.len(), 21);
         assert!((h.position_m[20].x - 1.0).abs() < 1e-12);
     }

@@ -331,16 +331,6 @@ impl Prediction {
     pub fn nc(&self) -> usize {
         self.axes.first().map_or(0, AxisPrediction::nc)
     }
-
-    /// The free-response velocity at step k + j (j = 1..=Np) as a world vector (unplanned
-    /// axes zero), m/s.
-    pub fn free_velocity(&self, j: usize) -> Vector3<f64> {
-        let mut v = Vector3::zeros();
-        for (a, ax) in self.axes.iter().enumerate() {
-            v[a] = ax.free_velocity_mps[j - 1];
-        }
-        v
-    }
 }
 
 #[cfg(test)]

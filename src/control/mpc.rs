@@ -155,11 +155,6 @@ impl MpcController {
         }
     }
 
-    /// The variant.
-    pub fn variant(&self) -> MpcVariant {
-        self.variant
-    }
-
     /// Counters so far.
     pub fn stats(&self) -> MpcStats {
         MpcStats {

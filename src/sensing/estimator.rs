@@ -173,11 +173,6 @@ impl TrackFilter {
         f
     }
 
-    /// Time of the last update, s.
-    pub fn time_s(&self) -> f64 {
-        self.t_s
-    }
-
     /// The state [x, y, v, θ] and its covariance predicted to `t_s` (no change to the filter).
     pub fn predicted(&self, t_s: f64) -> (Vector4<f64>, Matrix4<f64>) {
         let dt = (t_s - self.t_s).max(0.0);
@@ -248,21 +243,6 @@ impl TrackFilter {
         }
         let (s, c) = self.x[3].sin_cos();
         Vector2::new(self.x[2] * c, self.x[2] * s)
-    }
-
-    /// Speed along the course, m/s.
-    pub fn speed_mps(&self) -> f64 {
-        self.x[2]
-    }
-
-    /// Course θ, rad.
-    pub fn course_rad(&self) -> f64 {
-        self.x[3]
-    }
-
-    /// True once the velocity has been started from two fixes.
-    pub fn velocity_known(&self) -> bool {
-        self.moving
     }
 
     fn advance(&mut self, t_s: f64) {

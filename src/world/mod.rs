@@ -213,7 +213,6 @@ pub struct World {
     obstacles: Vec<ObstacleBody>,
     walls: Vec<Wall>,
     samples: Vec<PairSample>,
-    query_fallbacks: u64,
 }
 
 impl std::fmt::Debug for World {
@@ -399,7 +398,6 @@ impl World {
             obstacles,
             walls,
             samples: Vec::new(),
-            query_fallbacks: 0,
         };
         // Colliders' world poses are synchronised by the pipeline; a collision-only pass makes
         // the first samples valid before any step.
@@ -473,11 +471,6 @@ impl World {
         self.dt_s
     }
 
-    /// Physics steps taken.
-    pub fn step_count(&self) -> u64 {
-        self.steps
-    }
-
     /// Number of robots.
     pub fn robot_count(&self) -> usize {
         self.robots.len()
@@ -486,16 +479,6 @@ impl World {
     /// Number of obstacles.
     pub fn obstacle_count(&self) -> usize {
         self.obstacles.len()
-    }
-
-    /// Number of pool walls (5 with the floor, 0 in open water).
-    pub fn wall_count(&self) -> usize {
-        self.walls.len()
-    }
-
-    /// Times parry could not answer a pair query and a centre-based estimate was used.
-    pub fn query_fallbacks(&self) -> u64 {
-        self.query_fallbacks
     }
 
     /// State of robot `i` ([`BodyState::ZERO`] if out of range).
@@ -633,23 +616,19 @@ impl World {
         let n = self.robots.len();
         let cols = &self.phys.colliders;
         let narrow = &self.phys.narrow_phase;
-        let mut fallbacks = 0;
-        let mut push = |a: usize,
-                        b: usize,
-                        kind: PairKind,
-                        c1: ColliderHandle,
-                        c2: ColliderHandle,
-                        centre: f64,
-                        approx: f64,
-                        samples: &mut Vec<PairSample>| {
+        let push = |a: usize,
+                    b: usize,
+                    kind: PairKind,
+                    c1: ColliderHandle,
+                    c2: ColliderHandle,
+                    centre: f64,
+                    approx: f64,
+                    samples: &mut Vec<PairSample>| {
             let (Some(k1), Some(k2)) = (cols.get(c1), cols.get(c2)) else {
                 return;
             };
             let (surface, touching) = measure(k1.position(), k1.shape(), k2.position(), k2.shape())
-                .unwrap_or_else(|| {
-                    fallbacks += 1;
-                    (approx, approx <= TOUCH_TOLERANCE_M)
-                });
+                .unwrap_or((approx, approx <= TOUCH_TOLERANCE_M));
             let impulse = narrow
                 .contact_pair(c1, c2)
                 .map_or(0.0, |p| f64::from(p.total_impulse_magnitude()));
@@ -716,7 +695,6 @@ impl World {
             }
         }
         self.samples = samples;
-        self.query_fallbacks += fallbacks;
     }
 }
 

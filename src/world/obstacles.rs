@@ -175,16 +175,6 @@ impl ObstaclePath {
         self.cumulative_m.last().copied().unwrap_or(0.0)
     }
 
-    /// Time since the run started, s.
-    pub fn time_s(&self) -> f64 {
-        self.time_s
-    }
-
-    /// Unfolded distance travelled so far, m.
-    pub fn travelled_m(&self) -> f64 {
-        self.travelled_m
-    }
-
     /// Present speed along the path, m/s (0 before the start delay and once stopped).
     pub fn speed_mps(&self) -> f64 {
         let moving_s = self.time_s - self.start_delay_s;

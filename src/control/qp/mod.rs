@@ -171,24 +171,9 @@ impl Default for QpProblem {
 }
 
 impl QpProblem {
-    /// Number of variables.
-    pub fn n(&self) -> usize {
-        self.q.len()
-    }
-
-    /// Number of constraint rows.
-    pub fn m(&self) -> usize {
-        self.b.len()
-    }
-
     /// Index of ε in x.
     pub fn slack_index(&self) -> usize {
         self.q.len().saturating_sub(1)
-    }
-
-    /// Index of the first VO row in A.
-    pub fn first_vo_row(&self) -> usize {
-        self.m().saturating_sub(1 + self.n_vo * self.np)
     }
 
     /// True when every entry of P, q, A, b is finite.

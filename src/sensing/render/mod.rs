@@ -24,7 +24,7 @@ mod textures;
 mod uniforms;
 
 pub use device::BACKEND_ENV;
-pub use projection::{clip_from_world, distort_pixel, undistort_pixel};
+pub use projection::{clip_from_world, distort_pixel};
 pub use scene::{
     marker_rgb, robot_outline_points, BodyKind, Scene, SceneBody, DECK_HEIGHT_M, OBSTACLE_RGB,
     SHELL_RGB,
@@ -154,11 +154,6 @@ impl Renderer {
     /// The adapter in use: name, backend, device type (and driver).
     pub fn adapter_info(&self) -> String {
         device::describe(&self.info)
-    }
-
-    /// The camera configuration this renderer draws with.
-    pub fn config(&self) -> &CameraConfig {
-        &self.config
     }
 
     /// The camera of frame `frame_index`: `nominal` moved by the UAV's seeded hover drift

@@ -42,15 +42,6 @@ pub fn distort_pixel(camera: &CameraModel, k1: f64, k2: f64, px: &Vector2<f64>) 
     .distort(px)
 }
 
-/// The inverse of [`distort_pixel`] (fixed-point iteration, as the post shader does it).
-pub fn undistort_pixel(camera: &CameraModel, k1: f64, k2: f64, px: &Vector2<f64>) -> Vector2<f64> {
-    CameraModel {
-        lens_k: [k1, k2],
-        ..*camera
-    }
-    .undistort(px)
-}
-
 /// One sinusoid of the UAV's hover drift (unit amplitude scale).
 #[derive(Debug, Clone, Copy)]
 struct Drift {
@@ -147,7 +138,11 @@ mod tests {
         let d = distort_pixel(&cam, -0.12, 0.02, &px);
         // Barrel distortion pulls the corner toward the centre.
         assert!((d - cam.principal_px).norm() < (px - cam.principal_px).norm());
-        let back = undistort_pixel(&cam, -0.12, 0.02, &d);
+        let lens = CameraModel {
+            lens_k: [-0.12, 0.02],
+            ..cam
+        };
+        let back = lens.undistort(&d);
         assert!((back - px).norm() < 1e-6, "{back}");
     }
 }
