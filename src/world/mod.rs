@@ -30,7 +30,7 @@
 //! Stopping distance of a coasting default robot (m + m_a = 10 kg, b = 2 N s/m, c = 18 N s²/m²)
 //! against the closed form (m/c) ln(1 + c v0/b), integrated in this world until v < 1e-4 m/s plus
 //! the linear tail m v / b, and the terminal speed under 1 N against the root of b v + c v² = F
-//! (`tests/it/physics.rs`: `dt_error_table`, ignored; measured on the dev profile):
+//! (printed first by `cargo bench --bench physics`, or alone with `-- --table-only`):
 //!
 //! | dt (s) | v0 = 0.5 m/s (exact 0.94710 m) | v0 = 1.0 m/s (exact 1.27921 m) | terminal, F = 1 N |
 //! |---|---|---|---|
@@ -42,9 +42,10 @@
 //! −0.69 % / −1.07 % at 0.01 s, −0.35 % / −0.54 % at 0.005 s and −0.14 % / −0.21 % at 0.002 s.
 //! The implicit damping makes every dt accurate to < 0.05 %, so dt is not set by the damping. We keep the schema default 0.005 s: half the contact and
 //! pair-sampling interval of 0.01 s at 6.7 µs per step for 3 robots + 1 obstacle in a pool
-//! (about 1.3 ms per simulated second). rapier is f32: a velocity stops changing once the per
-//! substep increment is below half an ulp, which is the terminal-speed column's small negative
-//! bias growing as dt shrinks (rapier takes 4 substeps per step); smaller dt buys nothing.
+//! (`benches/physics.rs`; about 1.3 ms per simulated second). rapier is f32: a velocity stops
+//! changing once the per substep increment is below half an ulp, which is the terminal-speed
+//! column's small negative bias growing as dt shrinks (rapier takes 4 substeps per step);
+//! smaller dt buys nothing.
 
 mod obstacles;
 
