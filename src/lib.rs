@@ -86,6 +86,7 @@ pub mod currents;
 pub mod driver;
 pub mod frames;
 pub mod hydro;
+pub mod math;
 pub mod mcap_log;
 pub mod metrics;
 pub mod model;

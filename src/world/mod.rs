@@ -30,7 +30,7 @@
 //! Stopping distance of a coasting default robot (m + m_a = 10 kg, b = 2 N s/m, c = 18 N s²/m²)
 //! against the closed form (m/c) ln(1 + c v0/b), integrated in this world until v < 1e-4 m/s plus
 //! the linear tail m v / b, and the terminal speed under 1 N against the root of b v + c v² = F
-//! (`tests/it/physics.rs`: `dt_error_table`, ignored; measured on the dev profile):
+//! (printed first by `cargo bench --bench physics`, or alone with `-- --table-only`):
 //!
 //! | dt (s) | v0 = 0.5 m/s (exact 0.94710 m) | v0 = 1.0 m/s (exact 1.27921 m) | terminal, F = 1 N |
 //! |---|---|---|---|
@@ -42,9 +42,10 @@
 //! −0.69 % / −1.07 % at 0.01 s, −0.35 % / −0.54 % at 0.005 s and −0.14 % / −0.21 % at 0.002 s.
 //! The implicit damping makes every dt accurate to < 0.05 %, so dt is not set by the damping. We keep the schema default 0.005 s: half the contact and
 //! pair-sampling interval of 0.01 s at 6.7 µs per step for 3 robots + 1 obstacle in a pool
-//! (about 1.3 ms per simulated second). rapier is f32: a velocity stops changing once the per
-//! substep increment is below half an ulp, which is the terminal-speed column's small negative
-//! bias growing as dt shrinks (rapier takes 4 substeps per step); smaller dt buys nothing.
+//! (`benches/physics.rs`; about 1.3 ms per simulated second). rapier is f32: a velocity stops
+//! changing once the per substep increment is below half an ulp, which is the terminal-speed
+//! column's small negative bias growing as dt shrinks (rapier takes 4 substeps per step);
+//! smaller dt buys nothing.
 
 mod obstacles;
 
@@ -59,6 +60,7 @@ use rapier3d::prelude::{
 };
 
 use crate::hydro::Hydro;
+use crate::math::rotate_z;
 use crate::model::{Model, ObstacleGeometry};
 use crate::scenario::PoolBounds;
 
@@ -172,7 +174,6 @@ pub struct World {
     obstacles: Vec<ObstacleBody>,
     walls: Vec<Wall>,
     samples: Vec<PairSample>,
-    query_fallbacks: u64,
 }
 
 impl Clone for World {
@@ -202,7 +203,6 @@ impl Clone for World {
             obstacles: self.obstacles.clone(),
             walls: self.walls.clone(),
             samples: self.samples.clone(),
-            query_fallbacks: self.query_fallbacks,
         }
     }
 }
@@ -222,12 +222,6 @@ impl std::fmt::Debug for World {
 fn yaw_of(rot: &rapier3d::prelude::Rotation) -> f64 {
     let x = *rot * GVec::X;
     f64::from(x.y).atan2(f64::from(x.x))
-}
-
-/// Rotate by `yaw_rad` about +z.
-fn rotate_z(v: &Vector3<f64>, yaw_rad: f64) -> Vector3<f64> {
-    let (s, c) = yaw_rad.sin_cos();
-    Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z)
 }
 
 /// Surface distance (negative when penetrating) and touching, or `None` if parry cannot answer.
@@ -319,7 +313,6 @@ impl World {
             obstacles,
             walls,
             samples: Vec::new(),
-            query_fallbacks: 0,
         };
         // Colliders' world poses are synchronised by the pipeline; a collision-only pass makes
         // the first samples valid before any step.
@@ -396,16 +389,6 @@ impl World {
     /// Number of obstacles.
     pub fn obstacle_count(&self) -> usize {
         self.obstacles.len()
-    }
-
-    /// Number of pool walls (5 with the floor, 0 in open water).
-    pub fn wall_count(&self) -> usize {
-        self.walls.len()
-    }
-
-    /// Times parry could not answer a pair query and a centre-based estimate was used.
-    pub fn query_fallbacks(&self) -> u64 {
-        self.query_fallbacks
     }
 
     /// State of robot `i` ([`BodyState::ZERO`] if out of range).
@@ -570,23 +553,19 @@ impl World {
         let n = self.robots.len();
         let cols = &self.phys.colliders;
         let narrow = &self.phys.narrow_phase;
-        let mut fallbacks = 0;
-        let mut push = |a: usize,
-                        b: usize,
-                        kind: PairKind,
-                        c1: ColliderHandle,
-                        c2: ColliderHandle,
-                        centre: f64,
-                        approx: f64,
-                        samples: &mut Vec<PairSample>| {
+        let push = |a: usize,
+                    b: usize,
+                    kind: PairKind,
+                    c1: ColliderHandle,
+                    c2: ColliderHandle,
+                    centre: f64,
+                    approx: f64,
+                    samples: &mut Vec<PairSample>| {
             let (Some(k1), Some(k2)) = (cols.get(c1), cols.get(c2)) else {
                 return;
             };
             let (surface, touching) = measure(k1.position(), k1.shape(), k2.position(), k2.shape())
-                .unwrap_or_else(|| {
-                    fallbacks += 1;
-                    (approx, approx <= TOUCH_TOLERANCE_M)
-                });
+                .unwrap_or((approx, approx <= TOUCH_TOLERANCE_M));
             let impulse = narrow
                 .contact_pair(c1, c2)
                 .map_or(0.0, |p| f64::from(p.total_impulse_magnitude()));
@@ -653,7 +632,6 @@ impl World {
             }
         }
         self.samples = samples;
-        self.query_fallbacks += fallbacks;
     }
 }
 

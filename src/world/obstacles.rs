@@ -16,20 +16,13 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::math::splitmix64;
 use crate::scenario::{PathConfig, PathEnd, PathKind};
 
 /// Stream constant of the obstacle-speed random draws.
 const SPEED_STREAM: u64 = 0x0b57_ac1e_5eed_0001;
 /// Default period between speed targets, s.
 const DEFAULT_SPEED_PERIOD_S: f64 = 2.0;
-
-/// SplitMix64 finaliser: decorrelates seeds that differ in a few bits.
-fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
 
 /// The seeded speed wander: piecewise-linear speed between random targets.
 #[derive(Debug, Clone)]
@@ -107,7 +100,7 @@ impl ObstaclePath {
             vertices.push(vertices[0]);
         }
         let wander = cfg.speed_range_mps.map(|[lo, hi]| {
-            let stream = mix(seed ^ SPEED_STREAM) ^ mix(index as u64);
+            let stream = splitmix64(seed ^ SPEED_STREAM) ^ splitmix64(index as u64);
             let mut w = Wander {
                 rng: ChaCha8Rng::seed_from_u64(stream),
                 min_mps: lo,
@@ -142,16 +135,6 @@ impl ObstaclePath {
     /// Total path length, m (a closed `waypoints` loop includes the leg back to the start).
     pub fn length_m(&self) -> f64 {
         self.cumulative_m.last().copied().unwrap_or(0.0)
-    }
-
-    /// Time since the run started, s.
-    pub fn time_s(&self) -> f64 {
-        self.time_s
-    }
-
-    /// Unfolded distance travelled so far, m.
-    pub fn travelled_m(&self) -> f64 {
-        self.travelled_m
     }
 
     /// Present speed along the path, m/s (0 before the start delay and once stopped).
