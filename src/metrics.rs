@@ -319,8 +319,9 @@ impl Metrics {
         self.pairs.len()
     }
 
-    /// The (kind, a, b) of pair `k`, in the order [`Metrics::observe_pair`] expects.
-    pub fn pair_bodies(&self, k: usize) -> Option<(PairKindLabel, usize, usize)> {
+    /// The (kind, a, b) of pair `k`.
+    #[cfg(test)]
+    fn pair_bodies(&self, k: usize) -> Option<(PairKindLabel, usize, usize)> {
         self.pairs.get(k).map(|p| (p.kind, p.a, p.b))
     }
 
@@ -402,11 +403,6 @@ impl Metrics {
             }
             r.last_command_n = Some(f);
         }
-    }
-
-    /// A physics-step sample of pair `k`.
-    pub fn observe_pair(&mut self, k: usize, t_s: f64, centre_distance_m: f64, touching: bool) {
-        self.observe_pair_at(k, t_s, centre_distance_m, touching, None);
     }
 
     /// A physics-step sample of pair `k` with the positions of its bodies (a, b), m, which are
@@ -609,7 +605,7 @@ mod tests {
         .into_iter()
         .enumerate()
         {
-            m.observe_pair(0, k as f64, d, touch);
+            m.observe_pair_at(0, k as f64, d, touch, None);
         }
         let p = &m.pair_summaries()[0];
         assert_eq!(p.contacts, 2);

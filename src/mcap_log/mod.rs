@@ -134,17 +134,6 @@ impl<W: std::io::Write + std::io::Seek> Log<W> {
     }
 }
 
-/// Wrap an angle to (−π, π].
-fn wrap_rad(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    } else if a <= -std::f64::consts::PI {
-        a += std::f64::consts::TAU;
-    }
-    a
-}
-
 /// One camera frame of `frames/`.
 struct CameraFrame {
     t_ns: u64,
@@ -270,7 +259,9 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
         for r in step {
             if r.kind == RowKind::Robot {
                 let yaw_rate = match last_yaw.get(r.id.as_str()) {
-                    Some(&(t0, y0)) if r.t_s > t0 => wrap_rad(r.yaw_rad - y0) / (r.t_s - t0),
+                    Some(&(t0, y0)) if r.t_s > t0 => {
+                        crate::math::wrap_angle(r.yaw_rad - y0) / (r.t_s - t0)
+                    }
                     _ => 0.0,
                 };
                 let topic = format!("/{}/odom", r.id);
@@ -331,15 +322,4 @@ fn write_frame<W: std::io::Write + std::io::Seek>(
         f.t_ns,
         &camera_info_cdr(f),
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn wrap_keeps_yaw_differences_short() {
-        assert!((wrap_rad(2.0 * std::f64::consts::PI - 0.1) + 0.1).abs() < 1e-12);
-        assert!((wrap_rad(-0.2) + 0.2).abs() < 1e-12);
-    }
 }

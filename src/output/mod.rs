@@ -105,7 +105,6 @@ pub struct CsvStream {
     out: csv::Writer<BufWriter<File>>,
     partial: PathBuf,
     path: PathBuf,
-    rows: u64,
 }
 
 impl CsvStream {
@@ -120,7 +119,6 @@ impl CsvStream {
             out,
             partial,
             path: path.to_path_buf(),
-            rows: 0,
         })
     }
 
@@ -128,19 +126,7 @@ impl CsvStream {
     pub fn row(&mut self, row: &impl CsvRow) -> Result<(), OutputError> {
         self.out
             .write_record(row.fields())
-            .map_err(|e| csv_err(&self.partial, e))?;
-        self.rows += 1;
-        Ok(())
-    }
-
-    /// Rows written so far.
-    pub fn rows(&self) -> u64 {
-        self.rows
-    }
-
-    /// Flush the rows so far to disk without ending the file.
-    pub fn flush(&mut self) -> Result<(), OutputError> {
-        self.out.flush().map_err(io_err(&self.partial))
+            .map_err(|e| csv_err(&self.partial, e))
     }
 
     /// Flush and move the file to its final name.

@@ -62,11 +62,6 @@ impl ControllerKind {
             Self::RsAmpc => "rs-ampc",
         }
     }
-
-    /// True for the four QP-based controllers.
-    pub fn is_mpc(self) -> bool {
-        !matches!(self, ControllerKind::Pd)
-    }
 }
 
 /// Controller parameters.
