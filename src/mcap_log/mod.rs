@@ -18,7 +18,7 @@
 //!
 //! Odometry follows REP 105: pose in `world`, twist in the body frame (`child_frame_id`), i.e.
 //! the world velocity rotated by −yaw; the yaw rate is the backward difference of the logged yaw.
-//! The CDR is written by hand ([`cdr`]); the schemas are in [`schemas`].
+//! The CDR is written by hand (`mcap_log/cdr.rs`); the schemas are in `mcap_log/schemas.rs`.
 
 use std::collections::BTreeMap;
 use std::fs;
