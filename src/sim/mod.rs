@@ -1,5 +1,7 @@
 //! The simulation: a [`Model`] (immutable) and its [`Data`] (everything that changes), stepped
-//! one control period at a time by [`Simulation::step`] through the stages of `sim/stages.rs` (in order: control, record, then per physics step currents, actuate, physics, measure, camera; then sense).
+//! one control period at a time by [`Simulation::step`] through the stages of `sim/stages.rs`:
+//! control, record, then for each physics step currents, actuate, physics, measure and camera,
+//! and last sense (the crate docs draw them with their inputs and outputs).
 //!
 //! Between steps a user may put their own controller on any robot
 //! ([`Simulation::set_controller`]), drive a robot by direct commands
