@@ -279,6 +279,10 @@ pub enum Reference {
     },
 }
 
+/// Most samples [`Reference::length_m`] sums over (a centre that moves for 1000 s is sampled
+/// every 0.01 s; a longer one more coarsely, so that setting up a run stays quick).
+pub const MAX_LENGTH_SAMPLES: f64 = 100_000.0;
+
 /// Step of the central difference for formation reference velocities, s.
 const VELOCITY_FD_S: f64 = 1e-4;
 
@@ -368,13 +372,14 @@ impl Reference {
         }
     }
 
-    /// Length of the reference path, m (formations: integrated at 0.01 s).
+    /// Length of the reference path, m (formations: integrated at 0.01 s, or in
+    /// [`MAX_LENGTH_SAMPLES`] equal steps when the centre moves longer than that allows).
     pub fn length_m(&self) -> f64 {
         match self {
             Self::Path(p) => p.length_m(),
             Self::Formation { center, .. } => {
                 let end = center.end_s();
-                let n = (end / 0.01).ceil().max(1.0) as usize;
+                let n = (end / 0.01).ceil().clamp(1.0, MAX_LENGTH_SAMPLES) as usize;
                 let mut len = 0.0;
                 let mut last = self.sample(0.0).0;
                 for k in 1..=n {

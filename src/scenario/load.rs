@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 use toml_edit::{Array, ArrayOfTables, Document, DocumentMut, InlineTable, Item, Table, Value};
 
+use super::bounds::MAX_SCENARIO_BYTES;
 use super::validate::{validate, FieldIssue};
 use super::Scenario;
 
@@ -247,14 +248,25 @@ impl ScenarioError {
     }
 }
 
-/// Read, override and validate the scenario at `path`.
+/// Read, override and validate the scenario at `path` (at most [`MAX_SCENARIO_BYTES`] of it:
+/// a larger file, or an endless one like `/dev/zero`, is refused without reading it all).
 pub fn load_scenario(path: &Path, overrides: &[Override]) -> Result<Scenario, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+    use std::io::Read;
+    let io = |source| ScenarioError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .map_err(io)?
+        .take(MAX_SCENARIO_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(io)?;
     load_scenario_str(&text, &path.display().to_string(), overrides)
 }
+
+/// Most located problems one load reports (the rest are counted in a last line).
+pub const MAX_REPORTED_ISSUES: usize = 100;
 
 /// Parse, override and validate scenario `text`; `file_label` names it in errors.
 pub fn load_scenario_str(
@@ -262,6 +274,20 @@ pub fn load_scenario_str(
     file_label: &str,
     overrides: &[Override],
 ) -> Result<Scenario, ScenarioError> {
+    if text.len() as u64 > MAX_SCENARIO_BYTES {
+        return Err(invalid(vec![ScenarioIssue {
+            origin: IssueOrigin::File {
+                file: file_label.to_string(),
+                line: 1,
+                column: 1,
+            },
+            field: "(file)".to_string(),
+            message: format!(
+                "the file is larger than {MAX_SCENARIO_BYTES} bytes (1 MiB), the most a scenario \
+                 may hold"
+            ),
+        }]));
+    }
     let spanned = match Document::parse(text.to_string()) {
         Ok(doc) => doc,
         Err(e) => {
@@ -282,6 +308,7 @@ pub fn load_scenario_str(
     let mut ctx = Locator {
         file: file_label,
         text,
+        lines: LineIndex::new(text),
         doc: &spanned,
         overrides: Vec::new(),
     };
@@ -330,11 +357,101 @@ pub fn load_scenario_str(
         .map(|issue| ctx.semantic_issue(&issue))
         .collect();
     if located.is_empty() {
+        // Every variant must make a valid scenario too; its problems are located at the
+        // `set` entry that caused them.
+        for (k, v) in scenario.variants.iter().enumerate() {
+            if let Err(e) = scenario.variant(v) {
+                located.extend(ctx.variant_issues(k, v, e));
+            }
+        }
+    }
+    if located.is_empty() {
         Ok(scenario)
     } else {
         // File issues by position, then `--set` issues; the sort is stable.
         located.sort_by(|a, b| a.origin.cmp(&b.origin));
-        Err(invalid(located))
+        Err(invalid(capped(located, file_label)))
+    }
+}
+
+/// At most [`MAX_REPORTED_ISSUES`] of `issues`, and a last line counting the others.
+fn capped(mut issues: Vec<ScenarioIssue>, file_label: &str) -> Vec<ScenarioIssue> {
+    if issues.len() > MAX_REPORTED_ISSUES {
+        let more = issues.len() - MAX_REPORTED_ISSUES;
+        issues.truncate(MAX_REPORTED_ISSUES);
+        let origin = issues.last().map_or_else(
+            || IssueOrigin::File {
+                file: file_label.to_string(),
+                line: 1,
+                column: 1,
+            },
+            |i| i.origin.clone(),
+        );
+        issues.push(ScenarioIssue {
+            origin,
+            field: "(more)".to_string(),
+            message: format!("and {more} more problems"),
+        });
+    }
+    issues
+}
+
+/// `message` with every long number shortened to exponent form (`1e308`, not 309 digits);
+/// text between backticks (names, values as written) is left as it is.
+fn short_numbers(message: &str) -> String {
+    let mut out = String::with_capacity(message.len());
+    let mut quoted = false;
+    let mut rest = message;
+    while let Some(c) = rest.chars().next() {
+        if c == '`' {
+            quoted = !quoted;
+        }
+        let starts_number = !quoted
+            && (c.is_ascii_digit()
+                || (c == '-' && rest[1..].starts_with(|d: char| d.is_ascii_digit())))
+            && !out.ends_with(|p: char| p.is_alphanumeric() || p == '_' || p == '.');
+        if starts_number {
+            let len = rest
+                .char_indices()
+                .skip(1)
+                .find(|&(_, d)| !(d.is_ascii_digit() || d == '.'))
+                .map_or(rest.len(), |(i, _)| i);
+            let token = rest[..len].trim_end_matches('.');
+            let digits = token.chars().filter(char::is_ascii_digit).count();
+            match token.parse::<f64>() {
+                Ok(v) if digits > 12 => out.push_str(&super::bounds::num(v)),
+                _ => out.push_str(token),
+            }
+            rest = &rest[token.len()..];
+            continue;
+        }
+        out.push(c);
+        rest = &rest[c.len_utf8()..];
+    }
+    out
+}
+
+/// Byte offsets of the starts of lines, for line and column numbers in O(log n).
+struct LineIndex {
+    starts: Vec<usize>,
+}
+
+impl LineIndex {
+    fn new(text: &str) -> Self {
+        let mut starts = vec![0];
+        starts.extend(text.match_indices('\n').map(|(i, _)| i + 1));
+        Self { starts }
+    }
+
+    /// 1-based line and column (in characters) of byte `offset` in `text`.
+    fn locate(&self, text: &str, offset: usize) -> (usize, usize) {
+        let mut offset = offset.min(text.len());
+        while !text.is_char_boundary(offset) {
+            offset -= 1;
+        }
+        let line = self.starts.partition_point(|&s| s <= offset);
+        let start = self.starts[line.saturating_sub(1)];
+        (line, text[start..offset].chars().count() + 1)
     }
 }
 
@@ -632,6 +749,7 @@ struct Walk {
 struct Locator<'a> {
     file: &'a str,
     text: &'a str,
+    lines: LineIndex,
     doc: &'a Document<String>,
     /// Applied overrides: the argument as written and its path.
     overrides: Vec<(String, Vec<Seg>)>,
@@ -685,7 +803,7 @@ impl Locator<'_> {
                 }
             })
             .map_or(0, |s| s.start);
-        let (line, column) = line_column(self.text, offset);
+        let (line, column) = self.lines.locate(self.text, offset);
         IssueOrigin::File {
             file: self.file.to_string(),
             line,
@@ -717,7 +835,7 @@ impl Locator<'_> {
         ScenarioIssue {
             origin: self.origin(&segs, target, span),
             field,
-            message: human.message,
+            message: short_numbers(&human.message),
         }
     }
 
@@ -726,8 +844,68 @@ impl Locator<'_> {
         ScenarioIssue {
             origin: self.origin(&segs, Target::Value, None),
             field: issue.path.clone(),
-            message: issue.message.clone(),
+            message: short_numbers(&issue.message),
         }
+    }
+
+    /// The problems of variant `k` (`error`), each located at the `set` entry that caused it
+    /// (the one its `--set`-style origin or its field names), else at the variant's table.
+    fn variant_issues(
+        &self,
+        k: usize,
+        v: &super::VariantConfig,
+        error: ScenarioError,
+    ) -> Vec<ScenarioIssue> {
+        let table = vec![Seg::Key("variants".to_string()), Seg::Index(k)];
+        let entry = |key: &str| {
+            let mut segs = table.clone();
+            segs.push(Seg::Key("set".to_string()));
+            segs.push(Seg::Key(key.to_string()));
+            segs
+        };
+        let keys: Vec<(String, Option<String>)> = v
+            .set
+            .iter()
+            .map(|(path, value)| {
+                let arg = Override::new(path, &value.to_string()).ok().map(|o| o.to_string());
+                (path.clone(), arg)
+            })
+            .collect();
+        let blame = |issue: &ScenarioIssue| -> Option<&str> {
+            if let IssueOrigin::Set { arg } = &issue.origin {
+                if let Some((key, _)) = keys.iter().find(|(_, a)| a.as_deref() == Some(arg)) {
+                    return Some(key);
+                }
+            }
+            let field = parse_path(&issue.field).ok()?;
+            keys.iter()
+                .filter(|(key, _)| {
+                    parse_path(key).is_ok_and(|p| field.starts_with(&p) || p.starts_with(&field))
+                })
+                .map(|(key, _)| key.as_str())
+                .next()
+        };
+        let issues = match error {
+            ScenarioError::Io { source, .. } => vec![ScenarioIssue {
+                origin: IssueOrigin::Set {
+                    arg: String::new(),
+                },
+                field: "(scenario)".to_string(),
+                message: source.to_string(),
+            }],
+            ScenarioError::Invalid { issues } => issues,
+        };
+        issues
+            .iter()
+            .map(|issue| {
+                let segs = blame(issue).map_or_else(|| table.clone(), entry);
+                ScenarioIssue {
+                    origin: self.origin(&segs, Target::Value, None),
+                    field: issue.field.clone(),
+                    message: format!("{} (in variant `{}`)", issue.message, v.name),
+                }
+            })
+            .collect()
     }
 }
 

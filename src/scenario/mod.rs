@@ -6,6 +6,7 @@
 //! that exists has passed validation.
 
 mod assert_cfg;
+pub mod bounds;
 mod camera_cfg;
 mod controller_cfg;
 mod currents_cfg;

@@ -62,6 +62,10 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
     let mut issues = Vec::new();
     let non_finite = non_finite_issues(scenario);
     issues.extend(non_finite.iter().cloned());
+    // Bounds on what sizes the work first; with too many bodies the per-body checks (the
+    // overlaps are quadratic) are skipped: the count alone is the problem.
+    super::bounds::check_bounds(scenario, &mut issues);
+    let crowded = super::bounds::too_many_bodies(scenario);
 
     check_run(scenario, &mut issues);
     check_pool(scenario, &mut issues);
@@ -71,14 +75,16 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
             "at least one robot is required (add a [[robots]] table with start_m)",
         ));
     }
-    for (i, robot) in scenario.robots.iter().enumerate() {
-        check_robot(scenario, i, robot, &mut issues);
+    if !crowded {
+        for (i, robot) in scenario.robots.iter().enumerate() {
+            check_robot(scenario, i, robot, &mut issues);
+        }
+        for (j, obstacle) in scenario.obstacles.iter().enumerate() {
+            check_obstacle(j, obstacle, &mut issues);
+        }
+        check_ids(scenario, &mut issues);
+        check_overlaps(scenario, &mut issues);
     }
-    for (j, obstacle) in scenario.obstacles.iter().enumerate() {
-        check_obstacle(j, obstacle, &mut issues);
-    }
-    check_ids(scenario, &mut issues);
-    check_overlaps(scenario, &mut issues);
     if scenario.outputs.trajectory_every == 0 {
         issues.push(FieldIssue::new(
             "outputs.trajectory_every",
@@ -110,17 +116,42 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
     scenario.controller.validate(&mut issues);
     scenario.assert.validate(&scenario.variants, &mut issues);
 
-    // A non-finite value is reported once: drop what other checks said about it or its container.
-    let related = |a: &str, b: &str| {
-        a == b
-            || (a.starts_with(b) && a[b.len()..].starts_with(['.', '[']))
-            || (b.starts_with(a) && b[a.len()..].starts_with(['.', '[']))
+    distinct_issues(issues, &non_finite)
+}
+
+/// `issues` without repeats, and without what other checks said about a non-finite value or
+/// its container (a non-finite value is reported once). Linear in the number of issues up to a
+/// log factor, however many there are.
+fn distinct_issues(issues: Vec<FieldIssue>, non_finite: &[FieldIssue]) -> Vec<FieldIssue> {
+    use std::collections::BTreeSet;
+    let nf_paths: BTreeSet<&str> = non_finite.iter().map(|i| i.path.as_str()).collect();
+    let nf_issues: BTreeSet<(&str, &str)> = non_finite
+        .iter()
+        .map(|i| (i.path.as_str(), i.message.as_str()))
+        .collect();
+    // `path` is a non-finite value, inside one, or contains one.
+    let related = |path: &str| {
+        let inside = path
+            .char_indices()
+            .filter(|(_, c)| matches!(c, '.' | '['))
+            .any(|(k, _)| nf_paths.contains(&path[..k]));
+        let contains = |sep: char| {
+            let prefix = format!("{path}{sep}");
+            nf_paths
+                .range::<str, _>((std::ops::Bound::Included(prefix.as_str()), std::ops::Bound::Unbounded))
+                .next()
+                .is_some_and(|p| p.starts_with(&prefix))
+        };
+        nf_paths.contains(path) || inside || contains('.') || contains('[')
     };
-    let mut kept: Vec<FieldIssue> = Vec::new();
+    let mut seen: BTreeSet<(String, String)> = BTreeSet::new();
+    let mut kept = Vec::new();
     for issue in issues {
-        let is_nf = non_finite.contains(&issue);
-        let shadowed = !is_nf && non_finite.iter().any(|nf| related(&issue.path, &nf.path));
-        if !shadowed && !kept.contains(&issue) {
+        let is_nf = nf_issues.contains(&(issue.path.as_str(), issue.message.as_str()));
+        if !is_nf && related(&issue.path) {
+            continue;
+        }
+        if seen.insert((issue.path.clone(), issue.message.clone())) {
             kept.push(issue);
         }
     }
