@@ -254,6 +254,12 @@ pub struct FrameCamera {
     pub pixel_from_world: [[f64; 4]; 3],
     /// Radial lens distortion [k1, k2] applied after P in normalised coordinates (zeros: none).
     pub distortion_k: [f64; 2],
+    /// Refractive index of the water relative to the air (1: straight rays). A submerged point
+    /// is seen where its ray, bent by Snell's law, leaves the surface: `centre_px` is
+    /// `pixel_from_world` (then the distortion) of that surface point, not of the point itself.
+    pub refractive_index: f64,
+    /// Height of the flat water surface where rays bend, m (always 0: the world frame's z = 0).
+    pub water_surface_z_m: f64,
 }
 
 /// A body's true state in a frame's ground-truth JSON.
@@ -314,6 +320,8 @@ fn camera_json(camera: &CameraModel) -> FrameCamera {
         world_from_camera: std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)])),
         pixel_from_world: std::array::from_fn(|r| std::array::from_fn(|c| p[(r, c)])),
         distortion_k: camera.lens_k,
+        refractive_index: camera.refractive_index,
+        water_surface_z_m: 0.0,
     }
 }
 

@@ -85,7 +85,10 @@ pub mod control;
 pub mod currents;
 pub mod driver;
 pub mod frames;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod hydro;
+pub mod interrupt;
 pub mod math;
 pub mod mcap_log;
 pub mod metrics;

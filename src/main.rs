@@ -53,6 +53,8 @@ enum Command {
         /// ground truth); runs not in camera mode start the scenario's camera for it.
         #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
         frames_every: Option<u64>,
+        #[command(flatten)]
+        folder: FolderArgs,
     },
     /// Write a synthetic camera dataset: PNG frames with COCO, YOLO and ground-truth labels.
     ///
@@ -75,11 +77,16 @@ enum Command {
         /// Override a field: path.to.field=value (repeatable).
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<Override>,
+        #[command(flatten)]
+        folder: FolderArgs,
     },
     /// Plot a run's output folder: plots/ (PNG, SVG), run.gif and report.html.
     Plot {
         /// The run's output folder (holds summary.json).
         dir: PathBuf,
+        /// Wait for a shoal that is writing into the folder instead of failing.
+        #[arg(long)]
+        wait: bool,
     },
     /// Run scenario files and hold them to their `[assert]` limits (for CI).
     ///
@@ -96,8 +103,41 @@ enum Command {
     },
 }
 
-/// Exit status for bad input (scenario files, overrides).
+/// Exit status for bad input (scenario files, overrides, arguments, an unusable --out).
 const EXIT_BAD_INPUT: u8 = 2;
+
+/// How a command claims its output folder.
+#[derive(clap::Args, Clone, Copy)]
+struct FolderArgs {
+    /// Wait for another shoal that is writing into the output folder instead of failing.
+    #[arg(long)]
+    wait: bool,
+    /// Write into a non-empty folder that holds no earlier shoal output (shoal's own file
+    /// names in it are replaced, everything else is left alone).
+    #[arg(long)]
+    force: bool,
+}
+
+impl FolderArgs {
+    fn policy(self) -> shoal::output::FolderPolicy {
+        shoal::output::FolderPolicy {
+            wait: self.wait,
+            force: self.force,
+        }
+    }
+}
+
+/// The exit status for an output-folder error: bad input when the folder cannot be used as
+/// given (not empty, not a folder, unsafe), a failed run otherwise (in use, cannot write).
+fn folder_exit(e: &shoal::output::OutputError) -> ExitCode {
+    use shoal::output::OutputError;
+    match e {
+        OutputError::NotEmpty { .. } | OutputError::Unsafe { .. } => {
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
+        _ => ExitCode::FAILURE,
+    }
+}
 
 /// Arguments of `shoal check`.
 #[derive(clap::Args)]
@@ -109,9 +149,9 @@ struct CheckArgs {
     /// (default: each scenario's own seed).
     #[arg(long, value_name = "A..B")]
     seeds: Option<String>,
-    /// Cases run in parallel (default: the number of CPUs).
-    #[arg(long, short)]
-    jobs: Option<usize>,
+    /// Cases run in parallel, 1 to 256 (default: the number of CPUs).
+    #[arg(long, short, value_parser = clap::value_parser!(u16).range(1..=256))]
+    jobs: Option<u16>,
     /// Write a JUnit XML report here.
     #[arg(long, value_name = "FILE")]
     junit: Option<PathBuf>,
@@ -139,50 +179,51 @@ fn main() -> ExitCode {
             every,
             seed,
             set,
+            folder,
         } => {
+            let interrupt = shoal::interrupt::install();
             let model = match load_or_report(&file, seed, &set) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            let interrupt = Arc::new(AtomicBool::new(false));
-            let flag = Arc::clone(&interrupt);
-            let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
             let count = count.map(|n| usize::try_from(n).unwrap_or(usize::MAX));
-            match shoal::run::write_frame_dataset(&model, &out, every, count, Some(interrupt)) {
+            let written = shoal::run::write_frame_dataset(
+                &model,
+                &out,
+                every,
+                count,
+                Some(interrupt),
+                folder.policy(),
+            );
+            match written {
                 Ok(s) => {
-                    if !cli.quiet {
+                    let interrupted = s.status == shoal::RunStatus::Interrupted;
+                    if !cli.quiet || interrupted {
                         println!(
-                            "wrote {} frames (to t = {:.2} s, {}) into {}",
+                            "wrote {} frames (to t = {:.2} s, {}) into {}{}",
                             s.frames,
                             s.sim_time_s,
                             s.renderer,
-                            out.display()
+                            out.display(),
+                            if interrupted { "; interrupted" } else { "" }
                         );
                     }
-                    ExitCode::SUCCESS
+                    if interrupted {
+                        ExitCode::FAILURE
+                    } else {
+                        ExitCode::SUCCESS
+                    }
                 }
                 Err(e) => {
                     eprintln!("error: {}: {e}", file.display());
-                    ExitCode::FAILURE
+                    match &e {
+                        shoal::run::RunError::Output(o) => folder_exit(o),
+                        _ => ExitCode::FAILURE,
+                    }
                 }
             }
         }
-        Command::Plot { dir } => match shoal::plot::plot_run(&dir) {
-            Ok(files) => {
-                if !cli.quiet {
-                    println!(
-                        "wrote {} plot files; report in {}",
-                        files.len(),
-                        dir.join("report.html").display()
-                    );
-                }
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("error: cannot plot {}: {e}", dir.display());
-                ExitCode::FAILURE
-            }
-        },
+        Command::Plot { dir, wait } => plot(&dir, wait, cli.quiet),
         Command::Run {
             file,
             out,
@@ -192,7 +233,9 @@ fn main() -> ExitCode {
             mcap,
             no_plots,
             frames_every,
+            folder,
         } => {
+            let interrupt = shoal::interrupt::install();
             let model = match load_or_report(&file, seed, &set) {
                 Ok(s) => s,
                 Err(code) => return code,
@@ -218,13 +261,51 @@ fn main() -> ExitCode {
                 mcap,
                 plots: !no_plots,
                 frames_every,
+                folder: folder.policy(),
             };
-            match run(&model, out, cli.quiet, &outputs) {
+            match run(&model, out, cli.quiet, &outputs, &interrupt) {
                 Ok(code) => code,
                 Err(e) => {
                     eprintln!("error: {e:#}");
-                    ExitCode::FAILURE
+                    match e.downcast_ref::<shoal::output::OutputError>() {
+                        Some(o) => folder_exit(o),
+                        None => ExitCode::FAILURE,
+                    }
                 }
+            }
+        }
+    }
+}
+
+/// `shoal plot DIR`: bad input (a missing folder, files a run does not write) exits 2.
+fn plot(dir: &std::path::Path, wait: bool, quiet: bool) -> ExitCode {
+    let folder = match shoal::output::RunFolder::open(dir, wait) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: cannot plot {}: {e}", dir.display());
+            return match e {
+                shoal::output::OutputError::InUse { .. } => ExitCode::FAILURE,
+                _ => ExitCode::from(EXIT_BAD_INPUT),
+            };
+        }
+    };
+    match shoal::plot::plot_run(folder.path()) {
+        Ok(files) => {
+            if !quiet {
+                println!(
+                    "wrote {} plot files; report in {}",
+                    files.len(),
+                    dir.join("report.html").display()
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: cannot plot {}: {e}", dir.display());
+            if e.is_bad_input() {
+                ExitCode::from(EXIT_BAD_INPUT)
+            } else {
+                ExitCode::FAILURE
             }
         }
     }
@@ -276,22 +357,9 @@ fn load_or_report(
 fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
     let mut bad = false;
     for f in files {
+        // Loading validates every variant too.
         match Model::load_with(f, set) {
-            Ok(m) => {
-                // Each variant must make a valid scenario too.
-                let mut ok = true;
-                for v in m.variants() {
-                    if let Err(e) = m.variant(v) {
-                        eprintln!("error: {}: variant `{}`: {e}", f.display(), v.name);
-                        ok = false;
-                    }
-                }
-                if ok {
-                    println!("{}: ok ({})", f.display(), m.name());
-                } else {
-                    bad = true;
-                }
-            }
+            Ok(m) => println!("{}: ok ({})", f.display(), m.name()),
             Err(e) => {
                 eprintln!("error: {e}");
                 bad = true;
@@ -315,13 +383,16 @@ fn check(args: CheckArgs, quiet: bool) -> ExitCode {
         Ok(s) => s,
         Err(e) => return bad(&format!("--seeds: {e}")),
     };
+    let interrupt = shoal::interrupt::install();
     let options = CheckOptions {
         seeds,
-        jobs: args.jobs.unwrap_or_else(|| {
-            std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
-        }),
+        jobs: args.jobs.map_or_else(
+            || std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get),
+            usize::from,
+        ),
         overrides: args.set,
         out_dir: args.out,
+        interrupt: Some(Arc::clone(&interrupt)),
     };
     let cases = match check::scenario_files(&args.paths).and_then(|f| check::plan(&f, &options)) {
         Ok(c) => c,
@@ -362,7 +433,11 @@ fn check(args: CheckArgs, quiet: bool) -> ExitCode {
             return bad(&e);
         }
     }
-    match check::write_repros(&report, &args.repro) {
+    let unfinished = report.unfinished();
+    if unfinished > 0 {
+        eprintln!("interrupted: {unfinished} case(s) did not finish (marked ERROR or FAIL `complete`)");
+    }
+    match check::write_repros(&report, &args.repro, Some(&interrupt)) {
         Ok(dirs) => {
             if !quiet {
                 for d in dirs {
@@ -404,6 +479,7 @@ struct Outputs {
     mcap: bool,
     plots: bool,
     frames_every: Option<u64>,
+    folder: shoal::output::FolderPolicy,
 }
 
 fn run_options(
@@ -419,6 +495,7 @@ fn run_options(
         interrupt: Some(Arc::clone(interrupt)),
         progress,
         frames_every: outputs.frames_every,
+        folder: outputs.folder,
     }
 }
 
@@ -427,17 +504,26 @@ fn run(
     out: Option<PathBuf>,
     quiet: bool,
     outputs: &Outputs,
+    interrupt: &Arc<AtomicBool>,
 ) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(model));
-    let interrupt = Arc::new(AtomicBool::new(false));
-    {
-        let flag = Arc::clone(&interrupt);
-        // A second Ctrl-C while the run winds down is ignored: the outputs are being written.
-        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
-    }
+    // The folder stays locked until the plots and the log are written too.
+    let folder = shoal::output::RunFolder::create(
+        &out_dir,
+        shoal::output::FolderKind::Run,
+        outputs.folder,
+    )?;
+    // After a signal, stop: no plots, no log (`shoal plot DIR` makes them later).
+    let stopped = || {
+        let raised = interrupt.load(Ordering::SeqCst);
+        if raised && !quiet {
+            println!("  interrupted: no plots or log (shoal plot {})", out_dir.display());
+        }
+        raised
+    };
     if !model.variants().is_empty() {
         let mut bars = Vec::new();
-        let combined = shoal::run::run_variants(model, &out_dir, |name| {
+        let combined = shoal::run::run_variants_in(model, &folder, |name| {
             if let Some(b) = bars.pop() {
                 indicatif::ProgressBar::finish_and_clear(&b);
             }
@@ -449,6 +535,17 @@ fn run(
         .with_context(|| format!("running the variants of {}", model.name()))?;
         for b in bars {
             b.finish_and_clear();
+        }
+        if !quiet {
+            print!("{}", combined.text(&out_dir));
+        }
+        let code = if combined.complete {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        };
+        if stopped() {
+            return Ok(code);
         }
         if outputs.mcap {
             // One log per variant folder (those holding a trajectory).
@@ -463,42 +560,39 @@ fn run(
                 write_mcap_or_warn(&d, quiet);
             }
         }
-        if !quiet {
-            print!("{}", combined.text(&out_dir));
-        }
         if outputs.plots {
             make_plots(&out_dir, quiet);
         }
-        return Ok(if combined.complete {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::FAILURE
-        });
+        return Ok(code);
     }
     let bar = progress_bar(quiet, model.control_steps(), model.name());
-    let summary = shoal::run::run_model(
+    let summary = shoal::run::run_model_in(
         model,
-        &out_dir,
-        run_options(bar.as_ref(), &interrupt, outputs),
+        &folder,
+        run_options(bar.as_ref(), interrupt, outputs),
     )
     .with_context(|| format!("running {}", model.name()))?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    if outputs.mcap {
-        write_mcap_or_warn(&out_dir, quiet);
-    }
     if !quiet {
         print!("{}", summary.text(&out_dir));
+    }
+    let code = if summary.complete {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    };
+    if stopped() {
+        return Ok(code);
+    }
+    if outputs.mcap {
+        write_mcap_or_warn(&out_dir, quiet);
     }
     if outputs.plots {
         make_plots(&out_dir, quiet);
     }
-    Ok(if summary.complete {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(code)
 }
 
 /// Write `dir/run.mcap`; a failure is only a warning (the run's outputs stay as they are).

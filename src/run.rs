@@ -13,13 +13,13 @@ use crate::driver::{drive, Flow, Observer, Progress};
 use crate::frames::{label_bodies, FrameDataset};
 use crate::model::Model;
 use crate::output::{
-    self, CsvStream, OutputError, RowKind, TrackerRow, TrackerStatus, TrajectoryRow,
-    TRACKER_HEADER, TRAJECTORY_HEADER,
+    self, safe_file_name, CsvStream, FolderKind, FolderPolicy, OutputError, RowKind, RunFolder,
+    TrackerRow, TrackerStatus, TrajectoryRow, TRACKER_HEADER, TRAJECTORY_HEADER,
 };
 use crate::scenario::{ScenarioError, SensingMode};
 use crate::sensing::{ObservationStatus, RejectReason};
 use crate::sim::{SimError, Simulation};
-use crate::summary::{Summary, VariantSummary, VariantsSummary};
+use crate::summary::{RunStatus, Summary, VariantSummary, VariantsSummary};
 
 /// Why a run could not be carried out.
 #[derive(Debug, thiserror::Error)]
@@ -94,6 +94,9 @@ pub struct RunOptions {
     pub progress: Option<Box<dyn FnMut(u64, u64)>>,
     /// Write every k-th camera frame with its labels into `frames/` (see [`FrameDataset`]).
     pub frames_every: Option<u64>,
+    /// How the output folder is claimed: wait for another shoal in it, write into a folder
+    /// that holds other files (see [`RunFolder::create`]).
+    pub folder: FolderPolicy,
 }
 
 /// Writes `trajectory.csv`: every body's row every `every`-th control step.
@@ -234,6 +237,12 @@ impl Observer for FrameWriter {
     }
 }
 
+/// The file `--dump-qp` writes for robot `id` at control step `step`: `qp_<id>_<step>.json`,
+/// the id made safe for a file name ([`safe_file_name`]).
+pub fn qp_dump_file_name(id: &str, step: u64) -> String {
+    format!("qp_{}_{step}.json", safe_file_name(id))
+}
+
 /// Writes the QPs asked for with `--dump-qp` as `qp_<robot>_<step>.json`.
 struct QpDumper {
     dir: PathBuf,
@@ -249,7 +258,10 @@ impl Observer for QpDumper {
                 continue;
             }
             match sim.last_qp(*i) {
-                Some(qp) => output::write_json(&self.dir.join(format!("qp_{id}_{k}.json")), &qp)?,
+                Some(qp) => {
+                    let path = output::join_inside(&self.dir, &qp_dump_file_name(id, k))?;
+                    output::write_json(&path, &qp)?
+                }
                 None => {
                     tracing::warn!(robot = %id, step = k, "no QP to dump: the controller solves none")
                 }
@@ -261,9 +273,23 @@ impl Observer for QpDumper {
 
 /// Simulate `model` and write its outputs into `out_dir`; returns the final summary.
 ///
-/// The summary's `status` tells how it ended; an `Err` means the outputs could not be written
-/// or the camera not started (a partial summary is still left when possible).
+/// The folder is claimed first ([`RunFolder::create`] with `options.folder`: locked, and the
+/// outputs of an earlier run removed). The summary's `status` tells how it ended (`failed`
+/// with the reason when the simulation or an output failed mid-run); an `Err` means the
+/// folder could not be claimed, the outputs could not be started or the final summary not
+/// written, or the camera not started (a partial summary is still left when possible).
 pub fn run_model(model: &Model, out_dir: &Path, options: RunOptions) -> Result<Summary, RunError> {
+    let folder = RunFolder::create(out_dir, FolderKind::Run, options.folder)?;
+    run_model_in(model, &folder, options)
+}
+
+/// [`run_model`] into a folder the caller has claimed (and keeps, to add plots or a log).
+pub fn run_model_in(
+    model: &Model,
+    folder: &RunFolder,
+    options: RunOptions,
+) -> Result<Summary, RunError> {
+    let out_dir = folder.path();
     let mut requests = Vec::new();
     for d in &options.dump_qp {
         let i = d.robot_index(model).ok_or_else(|| RunError::UnknownRobot {
@@ -278,7 +304,6 @@ pub fn run_model(model: &Model, out_dir: &Path, options: RunOptions) -> Result<S
         })?;
         requests.push((i, d.step, model.robots()[i].id.clone()));
     }
-    output::create_dir(out_dir)?;
     output::write_atomic(
         &out_dir.join("scenario.toml"),
         model.resolved_toml().as_bytes(),
@@ -316,7 +341,11 @@ pub fn run_model(model: &Model, out_dir: &Path, options: RunOptions) -> Result<S
         out = %out_dir.display(),
         "run started"
     );
-    output::write_json(&summary_path, &sim.summary())?;
+    // The `running` summary reserves room for the final one, which can then overwrite it in
+    // place should the disk be full by the end.
+    let running = sim.summary();
+    let reserve = serde_json::to_string_pretty(&running).map_or(0, |t| t.len()) + 4096;
+    output::write_json_reserved(&summary_path, &running, reserve)?;
     let outputs = &model.scenario().outputs;
     let mut trajectory = TrajectoryWriter {
         csv: match outputs.trajectory {
@@ -353,7 +382,7 @@ pub fn run_model(model: &Model, out_dir: &Path, options: RunOptions) -> Result<S
         "run ended"
     );
     // Whatever happened, leave the summary readable.
-    output::write_json(&summary_path, &summary)?;
+    output::write_json_or_overwrite(&summary_path, &summary)?;
     finished?;
     Ok(summary)
 }
@@ -361,6 +390,9 @@ pub fn run_model(model: &Model, out_dir: &Path, options: RunOptions) -> Result<S
 /// What [`write_frame_dataset`] did.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FramesSummary {
+    /// How the simulation ended: `complete` (the run or the frame count reached), or
+    /// `interrupted`.
+    pub status: RunStatus,
     /// Frames written.
     pub frames: usize,
     /// Simulated time when the last one was taken, s.
@@ -370,30 +402,38 @@ pub struct FramesSummary {
 }
 
 /// Simulate `model` (its controllers, sensing and all) and write every `every`-th camera frame
-/// with its labels into `out_dir` (a [`FrameDataset`]), stopping after `count` frames if given,
-/// at the end of the run otherwise. Nothing else is written.
+/// with its labels into `out_dir` (a [`FrameDataset`], claimed like a run's folder with
+/// `policy`), stopping after `count` frames if given, at the end of the run otherwise. Beside
+/// the frames it writes only `scenario.toml`, the resolved scenario that made them.
 pub fn write_frame_dataset(
     model: &Model,
     out_dir: &Path,
     every: u64,
     count: Option<usize>,
     interrupt: Option<Arc<AtomicBool>>,
+    policy: FolderPolicy,
 ) -> Result<FramesSummary, RunError> {
+    let folder = RunFolder::create(out_dir, FolderKind::Frames, policy)?;
+    output::write_atomic(
+        &folder.join("scenario.toml")?,
+        model.resolved_toml().as_bytes(),
+    )?;
     let mut sim = Simulation::new(model)?;
     sim.film(every)?;
     let mut writer = FrameWriter {
-        dataset: FrameDataset::create(out_dir)?,
+        dataset: FrameDataset::create(folder.path())?,
         limit: count.unwrap_or(usize::MAX),
         last_t_s: 0.0,
     };
     let (summary, _, finished) = drive(&mut sim, &mut [&mut writer], interrupt.as_deref());
     finished?;
-    if summary.status == crate::summary::RunStatus::Failed {
+    if summary.status == RunStatus::Failed {
         return Err(RunError::Setup(SimError::CameraFrame(
             summary.stop_reason.unwrap_or_default(),
         )));
     }
     Ok(FramesSummary {
+        status: summary.status,
         frames: writer.dataset.frames(),
         sim_time_s: writer.last_t_s,
         renderer: sim.frame_source().unwrap_or_default(),
@@ -419,20 +459,38 @@ pub enum VariantsError {
     Output(#[from] OutputError),
 }
 
+/// The folder of variant `name` inside its scenario's output folder (the name made safe for
+/// a file name, [`safe_file_name`]).
+pub fn variant_dir_name(name: &str) -> String {
+    safe_file_name(name)
+}
+
 /// Run every variant of `model` into `out_dir/<name>/` and write the combined summary.
 ///
-/// Variants are validated before any runs. `make_options` gives each run its options.
+/// Variants are validated before any runs. `make_options` gives each run its options. The
+/// top folder is claimed like a run's ([`RunFolder::create`] with the default policy; claim
+/// it yourself and call [`run_variants_in`] for another).
 pub fn run_variants(
     model: &Model,
     out_dir: &Path,
+    make_options: impl FnMut(&str) -> RunOptions,
+) -> Result<VariantsSummary, VariantsError> {
+    let folder = RunFolder::create(out_dir, FolderKind::Run, FolderPolicy::default())?;
+    run_variants_in(model, &folder, make_options)
+}
+
+/// [`run_variants`] into a folder the caller has claimed.
+pub fn run_variants_in(
+    model: &Model,
+    folder: &RunFolder,
     mut make_options: impl FnMut(&str) -> RunOptions,
 ) -> Result<VariantsSummary, VariantsError> {
+    let out_dir = folder.path();
     let variants: Vec<(String, Model)> = model
         .variants()
         .iter()
         .map(|v| Ok((v.name.clone(), model.variant(v)?)))
         .collect::<Result<_, ScenarioError>>()?;
-    output::create_dir(out_dir)?;
     let mut combined = VariantsSummary {
         scenario: model.name().to_string(),
         seed: model.seed(),
@@ -440,7 +498,8 @@ pub fn run_variants(
         variants: Vec::new(),
     };
     for (name, m) in &variants {
-        let summary = run_model(m, &out_dir.join(name), make_options(name)).map_err(|source| {
+        let dir = folder.join(&variant_dir_name(name))?;
+        let summary = run_model(m, &dir, make_options(name)).map_err(|source| {
             VariantsError::Run {
                 name: name.clone(),
                 source,
@@ -462,7 +521,8 @@ pub fn run_variants(
     Ok(combined)
 }
 
-/// The default output folder of a scenario: `runs/<name>/`.
+/// The default output folder of a scenario: `runs/<name>/` (the name made safe for a file
+/// name, [`safe_file_name`]).
 pub fn default_out_dir(model: &Model) -> PathBuf {
-    PathBuf::from("runs").join(model.name())
+    PathBuf::from("runs").join(safe_file_name(model.name()))
 }

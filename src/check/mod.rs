@@ -13,7 +13,8 @@ pub mod junit;
 pub mod picture;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -62,6 +63,9 @@ pub struct CheckOptions {
     pub overrides: Vec<Override>,
     /// Keep each case's outputs in `out_dir/<case>/` (None: a temporary folder, removed after).
     pub out_dir: Option<PathBuf>,
+    /// Raised from another thread (a signal handler, [`crate::interrupt`]) to stop: running
+    /// cases end `interrupted`, cases not started yet are not run; all of them fail.
+    pub interrupt: Option<Arc<AtomicBool>>,
 }
 
 impl Default for CheckOptions {
@@ -71,9 +75,15 @@ impl Default for CheckOptions {
             jobs: 1,
             overrides: Vec::new(),
             out_dir: None,
+            interrupt: None,
         }
     }
 }
+
+/// Most worker threads of a check (`--jobs`).
+pub const MAX_JOBS: usize = 256;
+/// Most seeds one check runs (`--seeds`): every case is planned before anything runs.
+pub const MAX_SEEDS: u64 = 100_000;
 
 /// One scenario × variant × seed.
 #[derive(Debug, Clone)]
@@ -124,6 +134,8 @@ pub struct CaseResult {
     pub error: Option<String>,
     /// Wall-clock time of the case, s (not deterministic).
     pub wall_time_s: f64,
+    /// The check was interrupted before this case finished (it failed, and has no repro).
+    pub interrupted: bool,
 }
 
 impl CaseResult {
@@ -238,13 +250,24 @@ impl CheckReport {
             out.push('\n');
         }
         let failed = self.failed().count();
+        let unfinished = self.unfinished();
+        let note = if unfinished > 0 {
+            format!(" ({unfinished} of them interrupted)")
+        } else {
+            String::new()
+        };
         out.push_str(&format!(
-            "{} cases: {} passed, {} failed\n",
+            "{} cases: {} passed, {} failed{note}\n",
             self.results.len(),
             self.results.len() - failed,
             failed
         ));
         out
+    }
+
+    /// Cases the check was interrupted before they finished.
+    pub fn unfinished(&self) -> usize {
+        self.results.iter().filter(|r| r.interrupted).count()
     }
 }
 
@@ -314,9 +337,18 @@ pub fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
             if end <= a {
                 return Err(format!("`{part}` is an empty range"));
             }
+            if end - a > MAX_SEEDS || seeds.len() as u64 + (end - a) > MAX_SEEDS {
+                return Err(format!(
+                    "`{part}` holds {} seeds; a check runs at most {MAX_SEEDS}",
+                    end - a
+                ));
+            }
             seeds.extend(a..end);
         } else {
             seeds.push(number(part)?);
+            if seeds.len() as u64 > MAX_SEEDS {
+                return Err(format!("more than {MAX_SEEDS} seeds"));
+            }
         }
     }
     let mut seen = std::collections::BTreeSet::new();
@@ -409,15 +441,30 @@ fn temp_root() -> PathBuf {
     std::env::temp_dir().join(format!("shoal-check-{}-{n}-{nanos}", std::process::id()))
 }
 
-/// Run one case into `dir` and hold it to its limits.
-pub fn run_case(case: &Case, dir: &Path) -> CaseResult {
+/// Run one case into `dir` and hold it to its limits; `interrupt` stops it early (and a case
+/// whose flag is raised before it starts is not run).
+pub fn run_case(case: &Case, dir: &Path, interrupt: Option<&Arc<AtomicBool>>) -> CaseResult {
     let started = Instant::now();
+    if crate::interrupt::is_raised(interrupt.map(|f| f.as_ref())) {
+        return CaseResult {
+            case: case.clone(),
+            summary: None,
+            assertions: Vec::new(),
+            error: Some("not run: the check was interrupted".to_string()),
+            wall_time_s: 0.0,
+            interrupted: true,
+        };
+    }
     // A check judges a run; it keeps no camera frames (`outputs.frames_every`).
+    let options = RunOptions {
+        interrupt: interrupt.cloned(),
+        ..RunOptions::default()
+    };
     let run = case
         .model
         .edited(|s| s.outputs.frames_every = None)
         .map_err(|e| e.to_string())
-        .and_then(|m| run_model(&m, dir, RunOptions::default()).map_err(|e| e.to_string()));
+        .and_then(|m| run_model(&m, dir, options).map_err(|e| e.to_string()));
     let (summary, assertions, error) = match run {
         Ok(summary) => {
             let a = evaluate(&case.limits, &summary, case.model.duration_s());
@@ -425,12 +472,16 @@ pub fn run_case(case: &Case, dir: &Path) -> CaseResult {
         }
         Err(e) => (None, Vec::new(), Some(e)),
     };
+    let interrupted = summary
+        .as_ref()
+        .is_some_and(|s| s.status == crate::summary::RunStatus::Interrupted);
     CaseResult {
         case: case.clone(),
         summary,
         assertions,
         error,
         wall_time_s: started.elapsed().as_secs_f64(),
+        interrupted,
     }
 }
 
@@ -441,7 +492,7 @@ pub fn run_cases(
     options: &CheckOptions,
     on_done: &(dyn Fn(&CaseResult) + Sync),
 ) -> Result<CheckReport, CheckError> {
-    let jobs = options.jobs.max(1);
+    let jobs = options.jobs.clamp(1, MAX_JOBS).min(cases.len().max(1));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -457,7 +508,18 @@ pub fn run_cases(
         cases
             .par_iter()
             .map(|case| {
-                let r = run_case(case, &root.join(&case.key));
+                let dir = output::join_inside(&root, &case_dir_name(&case.key));
+                let r = match dir {
+                    Ok(dir) => run_case(case, &dir, options.interrupt.as_ref()),
+                    Err(e) => CaseResult {
+                        case: case.clone(),
+                        summary: None,
+                        assertions: Vec::new(),
+                        error: Some(e.to_string()),
+                        wall_time_s: 0.0,
+                        interrupted: false,
+                    },
+                };
                 on_done(&r);
                 r
             })
@@ -509,13 +571,41 @@ pub fn replay_command(case: &Case) -> String {
     format!("shoal run scenario.toml --seed {} --out replay", case.seed)
 }
 
-/// Write `repro_dir/<case>/` for every failing case (plan order): `scenario.toml` (resolved,
-/// its seed and limits in it), `violation.json`, `replay.sh` and `violation.png` (the moment of
-/// the first violation). Returns the folders written.
-pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBuf>, CheckError> {
+/// The folder of a case (its key made safe for a file name) under `--out` and `--repro`.
+pub fn case_dir_name(key: &str) -> String {
+    output::safe_file_name(key)
+}
+
+/// `text` as one line of a shell comment: every control character (a line break would end the
+/// comment and run the rest) written as its escape.
+fn comment_text(text: &str) -> String {
+    text.chars()
+        .flat_map(|c| {
+            if c.is_control() {
+                c.escape_default().collect::<Vec<_>>()
+            } else {
+                vec![c]
+            }
+        })
+        .collect()
+}
+
+/// Write `repro_dir/<case>/` for every failing case (plan order) that finished:
+/// `scenario.toml` (resolved, its seed and limits in it), `violation.json`, `replay.sh` and
+/// `violation.png` (the moment of the first violation). Interrupted cases get none, and once
+/// `interrupt` is raised no more are written. Returns the folders written.
+pub fn write_repros(
+    report: &CheckReport,
+    repro_dir: &Path,
+    interrupt: Option<&AtomicBool>,
+) -> Result<Vec<PathBuf>, CheckError> {
     let mut written = Vec::new();
-    for r in report.failed() {
-        let dir = repro_dir.join(&r.case.key);
+    for r in report.failed().filter(|r| !r.interrupted) {
+        if crate::interrupt::is_raised(interrupt) {
+            break;
+        }
+        let dir = output::join_inside(repro_dir, &case_dir_name(&r.case.key))
+            .map_err(|e| write_err(repro_dir)(e.to_string()))?;
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
         }
@@ -549,6 +639,8 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
         output::write_json(&json_path, &violation)
             .map_err(|e| write_err(&json_path)(e.to_string()))?;
 
+        // Every interpolated value is a comment line with its control characters escaped, or
+        // shell-quoted; the seed is a number.
         let script = format!(
             "#!/bin/sh\n\
              # Replays the failing case {key} of `shoal check` ({file}):\n\
@@ -556,9 +648,9 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
              # Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
              cd \"$(dirname \"$0\")\" || exit 2\n\
              exec \"${{SHOAL:-shoal}}\" run scenario.toml --seed {seed} --out replay \"$@\"\n",
-            key = r.case.key,
-            file = r.case.file.display(),
-            message = violation.message.replace('\n', " "),
+            key = comment_text(&r.case.key),
+            file = comment_text(&r.case.file.display().to_string()),
+            message = comment_text(&violation.message),
             seed = r.case.seed,
         );
         let script_path = dir.join("replay.sh");
@@ -573,7 +665,7 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
             b_position_m: w.b_position_m,
         });
         let png = dir.join("violation.png");
-        picture::draw_moment(&r.case.model, violation.t_s, highlight.as_ref(), &png)
+        picture::draw_moment(&r.case.model, violation.t_s, highlight.as_ref(), &png, interrupt)
             .map_err(|e| write_err(&png)(e.to_string()))?;
         written.push(dir);
     }

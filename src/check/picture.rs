@@ -4,6 +4,7 @@
 //! sits in the lower left corner.
 
 use std::path::Path;
+use std::sync::atomic::AtomicBool;
 
 use nalgebra::Vector3;
 use plotters::prelude::*;
@@ -69,15 +70,17 @@ struct Body {
     highlighted: bool,
 }
 
-/// Replay `model` up to `t_s` (None: its end) and draw that moment into the PNG at `path`.
+/// Replay `model` up to `t_s` (None: its end) and draw that moment into the PNG at `path`;
+/// a raised `interrupt` stops the replay early (the picture shows where it got to).
 pub fn draw_moment(
     model: &Model,
     t_s: Option<f64>,
     highlight: Option<&Highlight>,
     path: &Path,
+    interrupt: Option<&AtomicBool>,
 ) -> Result<(), PictureError> {
     let t_s = t_s.unwrap_or(model.duration_s());
-    let bodies = replay(model, t_s, highlight)?;
+    let bodies = replay(model, t_s, highlight, interrupt)?;
     draw(model, &bodies, path).map_err(|message| PictureError::Draw {
         path: path.display().to_string(),
         message,
@@ -114,7 +117,12 @@ impl Observer for Trail {
 
 /// Control-step states up to `t_s`, and every body at `t_s` (interpolated between control steps,
 /// exact for the highlighted pair).
-fn replay(model: &Model, t_s: f64, highlight: Option<&Highlight>) -> Result<Vec<Body>, SimError> {
+fn replay(
+    model: &Model,
+    t_s: f64,
+    highlight: Option<&Highlight>,
+    interrupt: Option<&AtomicBool>,
+) -> Result<Vec<Body>, SimError> {
     let n = model.robots().len();
     let m = model.obstacles().len();
     let mut trail = Trail {
@@ -123,7 +131,7 @@ fn replay(model: &Model, t_s: f64, highlight: Option<&Highlight>) -> Result<Vec<
         samples: vec![Vec::new(); n + m],
     };
     let mut sim = Simulation::new(model)?;
-    let _ = drive(&mut sim, &mut [&mut trail], None);
+    let _ = drive(&mut sim, &mut [&mut trail], interrupt);
     let Trail { times, samples, .. } = trail;
     let ids: Vec<&String> = model
         .robots()

@@ -16,6 +16,11 @@
 //! | `/camera/camera_info` | `sensor_msgs/msg/CameraInfo` | frame (if `frames/`) |
 //! | `/<body>/camera_fix` | `geometry_msgs/msg/PointStamped` | accepted fix (if `tracker.csv`) |
 //!
+//! `<robot>`, `<obstacle>` and `<body>` are the bodies' ROS 2 names ([`ros_names`]): the id
+//! in lower case with every other character than `a-z`, `0-9` made `_` (`robot-1` →
+//! `robot_1`), so that every topic and frame id is legal in ROS 2; the id → name mapping is in
+//! the log's metadata record `shoal.ros_names`.
+//!
 //! Odometry follows REP 105: pose in `world`, twist in the body frame (`child_frame_id`), i.e.
 //! the world velocity rotated by −yaw; the yaw rate is the backward difference of the logged yaw.
 //! The CDR is written by hand ([`cdr`]); the schemas are in [`schemas`].
@@ -199,9 +204,56 @@ fn camera_info_cdr(f: &CameraFrame) -> Vec<u8> {
     c.finish()
 }
 
+/// Name of the metadata record that maps each body id to its ROS 2 name.
+pub const ROS_NAMES_METADATA: &str = "shoal.ros_names";
+
+/// A ROS 2-legal name for each of `ids` (in order, duplicates given once): the id in lower
+/// case, every character other than `a-z` and `0-9` made `_`, runs of `_` made one, no `_`
+/// at either end, `b_` in front when it would start with a digit or be empty, and `_2`, `_3`, …
+/// appended where two ids would get the same name. Each name is one token of a topic name
+/// (the ROS 2 naming rules: `[a-z0-9_]`, not starting with a digit, no `__`).
+pub fn ros_names<'a>(ids: impl IntoIterator<Item = &'a str>) -> BTreeMap<String, String> {
+    let mut out: BTreeMap<String, String> = BTreeMap::new();
+    let mut taken: std::collections::BTreeSet<String> = ["tf", "clock", "camera"]
+        .into_iter()
+        .map(str::to_string)
+        .collect();
+    for id in ids {
+        if out.contains_key(id) {
+            continue;
+        }
+        let mut name = String::new();
+        for c in id.chars().flat_map(char::to_lowercase) {
+            let c = if c.is_ascii_lowercase() || c.is_ascii_digit() {
+                c
+            } else {
+                '_'
+            };
+            if !(c == '_' && (name.is_empty() || name.ends_with('_'))) {
+                name.push(c);
+            }
+        }
+        while name.ends_with('_') {
+            name.pop();
+        }
+        if name.is_empty() || name.starts_with(|c: char| c.is_ascii_digit()) {
+            name.insert_str(0, "b_");
+        }
+        let mut unique = name.clone();
+        let mut k = 2;
+        while taken.contains(&unique) {
+            unique = format!("{name}_{k}");
+            k += 1;
+        }
+        taken.insert(unique.clone());
+        out.insert(id.to_string(), unique);
+    }
+    out
+}
+
 /// Read the output folder `dir` and write `dir/run.mcap` (see the module doc); returns its path.
 pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
-    let rows = read_trajectory(&dir.join("trajectory.csv"))?;
+    let mut rows = read_trajectory(&dir.join("trajectory.csv"))?;
     let frames = read_frames(dir)?;
     let tracker = dir.join("tracker.csv");
     let fixes: Vec<CameraFix> = if tracker.is_file() {
@@ -219,14 +271,31 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
     } else {
         Vec::new()
     };
+    // Every body under its ROS 2 name, in topics and frame ids alike.
+    let names = ros_names(
+        rows.iter()
+            .map(|r| r.id.as_str())
+            .chain(fixes.iter().map(|f| f.id.as_str())),
+    );
+    let ros = |id: &str| names.get(id).cloned().unwrap_or_else(|| id.to_string());
+    for r in &mut rows {
+        r.id = ros(&r.id);
+    }
+    let fixes: Vec<CameraFix> = fixes
+        .into_iter()
+        .map(|f| CameraFix { id: ros(&f.id), ..f })
+        .collect();
     let mut fixes = fixes.into_iter().peekable();
     let path = dir.join("run.mcap");
-    let partial = dir.join("run.mcap.partial");
-    let file = fs::File::create(&partial).map_err(io_err(&partial))?;
-    let writer = mcap::WriteOptions::new()
+    let (file, partial) = crate::output::folder::temp_beside(&path, ".partial")?;
+    let mut writer = mcap::WriteOptions::new()
         .compression(None)
         .profile("ros2")
         .create(BufWriter::new(file))?;
+    writer.write_metadata(&mcap::records::Metadata {
+        name: ROS_NAMES_METADATA.to_string(),
+        metadata: names.clone(),
+    })?;
     let mut log = Log {
         w: writer,
         schemas: BTreeMap::new(),

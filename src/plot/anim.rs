@@ -10,7 +10,7 @@ use super::data::RunData;
 use super::figures::{
     draw_pool_wall, draw_shape, equal_aspect, plan_extent, plan_points, track_color, Ink,
 };
-use super::{io_err, DrawCtx, PlotError, FONT};
+use super::{DrawCtx, PlotError, FONT};
 
 /// Width of the animation, px.
 pub(crate) const GIF_W: u32 = 400;
@@ -92,12 +92,13 @@ pub(crate) fn write_gif(data: &RunData, path: &Path) -> Result<(), PlotError> {
     if frames.is_empty() {
         frames.push(0);
     }
-    let file = std::fs::File::create(path).map_err(io_err(path))?;
     let gif_err = |message: String| PlotError::Draw {
         what: path.display().to_string(),
         message,
     };
-    let mut enc = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 20);
+    let mut bytes = Vec::new();
+    {
+    let mut enc = GifEncoder::new_with_speed(&mut bytes, 20);
     enc.set_repeat(Repeat::Infinite)
         .map_err(|e| gif_err(e.to_string()))?;
     let mut rgb = vec![255u8; (GIF_W * GIF_H * 3) as usize];
@@ -116,5 +117,6 @@ pub(crate) fn write_gif(data: &RunData, path: &Path) -> Result<(), PlotError> {
         enc.encode_frame(frame)
             .map_err(|e| gif_err(e.to_string()))?;
     }
-    Ok(())
+    }
+    Ok(crate::output::write_atomic(path, &bytes)?)
 }

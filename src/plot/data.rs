@@ -4,10 +4,46 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
-use super::{io_err, PlotError};
+use super::{read_text, PlotError};
 use crate::model::Model;
 use crate::output::{read_trajectory, RowKind};
 use crate::summary::Summary;
+
+/// Largest magnitude of a number the figures draw: what any run writes stays far below (the
+/// simulation stops a run whose bodies leave ±1e6 m), and plotters computes its ranges in f32
+/// and f64 arithmetic that this keeps finite.
+pub const PLOTTABLE: f64 = 1e12;
+
+/// True when `v` is finite and within ±[`PLOTTABLE`].
+pub fn plottable(v: f64) -> bool {
+    v.is_finite() && v.abs() <= PLOTTABLE
+}
+
+/// Refuse a JSON file of the folder holding a fractional number beyond ±[`PLOTTABLE`] (whole
+/// numbers are counts and seeds, and are not drawn as coordinates).
+pub(crate) fn check_plottable_json(path: &Path, text: &str) -> Result<(), PlotError> {
+    fn walk(v: &serde_json::Value) -> Option<f64> {
+        match v {
+            serde_json::Value::Number(n) if n.is_f64() => {
+                n.as_f64().filter(|x| !plottable(*x))
+            }
+            serde_json::Value::Array(a) => a.iter().find_map(walk),
+            serde_json::Value::Object(o) => o.values().find_map(walk),
+            _ => None,
+        }
+    }
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| PlotError::Parse {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    match walk(&value) {
+        Some(bad) => Err(PlotError::Parse {
+            path: path.to_path_buf(),
+            message: format!("{bad:e} is not a value a run writes (within ±{PLOTTABLE:e})"),
+        }),
+        None => Ok(()),
+    }
+}
 
 /// One row of `trajectory.csv` for one body.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,7 +103,8 @@ impl RunData {
             source: Box::new(e),
         })?;
         let summary_path = dir.join("summary.json");
-        let text = std::fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
+        let text = read_text(&summary_path)?;
+        check_plottable_json(&summary_path, &text)?;
         let summary = Summary::from_json(&text).map_err(|e| PlotError::Parse {
             path: summary_path.clone(),
             message: e.to_string(),
@@ -99,7 +136,25 @@ impl RunData {
                 path: csv.clone(),
                 message: e.to_string(),
             })?;
-            for row in rows {
+            for (k, row) in rows.into_iter().enumerate() {
+                let numbers = [row.t_s, row.yaw_rad]
+                    .into_iter()
+                    .chain(row.position_m.iter().copied())
+                    .chain(row.velocity_mps.iter().copied())
+                    .chain(row.current_mps.iter().copied())
+                    .chain(row.reference_m.iter().flat_map(|v| v.iter().copied()))
+                    .chain(row.command_n.iter().flat_map(|v| v.iter().copied()));
+                if let Some(bad) = numbers.into_iter().find(|v| !plottable(*v)) {
+                    return Err(PlotError::Parse {
+                        path: csv.clone(),
+                        message: format!(
+                            "row {} (body `{}`): {bad:e} is not a value a run writes (finite, \
+                             within ±{PLOTTABLE:e})",
+                            k + 1,
+                            row.id
+                        ),
+                    });
+                }
                 let robot = row.kind == RowKind::Robot;
                 let Some(track) = tracks
                     .iter_mut()

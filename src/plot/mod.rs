@@ -30,9 +30,17 @@ pub(crate) const FONT: &str = "sans-serif";
 /// Why the plots of a run could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
-    /// A file could not be read or written.
+    /// A file could not be written.
     #[error("{path}: {source}")]
     Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// An input file of the folder could not be read.
+    #[error("{path}: {source}")]
+    Read {
         /// The file.
         path: PathBuf,
         /// Why.
@@ -67,11 +75,32 @@ pub enum PlotError {
     Font,
 }
 
-pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> PlotError + '_ {
-    move |source| PlotError::Io {
+impl PlotError {
+    /// True when the folder is not what a shoal run leaves (missing, unreadable or not parseable
+    /// files): bad input, exit status 2; otherwise writing failed.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, Self::Read { .. } | Self::Parse { .. } | Self::Scenario { .. })
+    }
+}
+
+impl From<crate::output::OutputError> for PlotError {
+    fn from(e: crate::output::OutputError) -> Self {
+        match e {
+            crate::output::OutputError::Io { path, source } => Self::Io { path, source },
+            other => Self::Draw {
+                what: "output".to_string(),
+                message: other.to_string(),
+            },
+        }
+    }
+}
+
+/// Read the whole file at `path` (a read error is bad input).
+pub(crate) fn read_text(path: &Path) -> Result<String, PlotError> {
+    std::fs::read_to_string(path).map_err(|source| PlotError::Read {
         path: path.to_path_buf(),
         source,
-    }
+    })
 }
 
 /// Register the embedded font once (plotters keeps a process-wide font table).
@@ -145,7 +174,7 @@ pub(crate) fn render<F: Figure>(fig: &F, plots_dir: &Path) -> Result<Written, Pl
         root.present().d().map_err(draw_err)?;
     }
     let svg = plots_dir.join(format!("{name}.svg"));
-    std::fs::write(&svg, svg_text).map_err(io_err(&svg))?;
+    crate::output::write_atomic(&svg, svg_text.as_bytes())?;
     Ok(Written {
         caption: fig.caption(),
         png,
@@ -158,11 +187,14 @@ fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<(), PlotErro
         what: path.display().to_string(),
         message: "pixel buffer of the wrong size".to_string(),
     })?;
-    img.save_with_format(path, image::ImageFormat::Png)
+    let mut png = Vec::new();
+    image::DynamicImage::ImageRgb8(img)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|e| PlotError::Draw {
             what: path.display().to_string(),
             message: e.to_string(),
-        })
+        })?;
+    Ok(crate::output::write_atomic(path, &png)?)
 }
 
 /// Plot the run in `dir` (a shoal output folder): writes `dir/plots/*.{png,svg}`, `dir/run.gif`
@@ -174,7 +206,8 @@ fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<(), PlotErro
 pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     ensure_font()?;
     let summary_path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&summary_path).map_err(io_err(&summary_path))?;
+    let text = read_text(&summary_path)?;
+    data::check_plottable_json(&summary_path, &text)?;
     let summary: AnySummary = serde_json::from_str(&text).map_err(|e| PlotError::Parse {
         path: summary_path.clone(),
         message: e.to_string(),
@@ -196,7 +229,7 @@ pub fn plot_run(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
 /// The figures of one run (no animation, no report).
 fn plot_single(data: &RunData) -> Result<(Vec<PathBuf>, Vec<Written>), PlotError> {
     let plots = data.dir.join("plots");
-    std::fs::create_dir_all(&plots).map_err(io_err(&plots))?;
+    crate::output::create_dir(&plots)?;
     let mut written = vec![render(&figures::TopDown { data }, &plots)?];
     if data.pair_count() > 0 {
         written.push(render(&figures::Distances { data }, &plots)?);
@@ -227,7 +260,8 @@ fn plot_variants(dir: &Path, summary: &VariantsSummary) -> Result<Vec<PathBuf>, 
     let mut runs = Vec::new();
     let mut per_variant = Vec::new();
     for name in summary.variants.iter().map(|v| &v.name) {
-        let data = RunData::load(&dir.join(name))?;
+        let sub = crate::output::join_inside(dir, &crate::run::variant_dir_name(name))?;
+        let data = RunData::load(&sub)?;
         let (f, written) = plot_single(&data)?;
         files.extend(f);
         let gif = data.dir.join("run.gif");
@@ -240,7 +274,7 @@ fn plot_variants(dir: &Path, summary: &VariantsSummary) -> Result<Vec<PathBuf>, 
         runs.push((name.clone(), data));
     }
     let plots = dir.join("plots");
-    std::fs::create_dir_all(&plots).map_err(io_err(&plots))?;
+    crate::output::create_dir(&plots)?;
     let mut overlays = Vec::new();
     if !runs.is_empty() {
         overlays.push(render(&figures::VariantsTopDown { runs: &runs }, &plots)?);

@@ -6,7 +6,7 @@ use std::path::Path;
 use base64::Engine as _;
 
 use super::data::RunData;
-use super::{io_err, PlotError, Written};
+use super::{PlotError, Written};
 use crate::metrics::{PairSummary, RobotSummary};
 use crate::summary::{Summary, VariantsSummary};
 
@@ -27,7 +27,10 @@ fn esc(s: &str) -> String {
 }
 
 fn data_uri(path: &Path, mime: &str) -> Result<String, PlotError> {
-    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let bytes = std::fs::read(path).map_err(|source| PlotError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     Ok(format!(
         "data:{mime};base64,{}",
         base64::engine::general_purpose::STANDARD.encode(bytes)
@@ -286,7 +289,7 @@ pub(crate) fn write_single(
     if let Some(run_dir) = path.parent() {
         camera_frames(&mut b, run_dir)?;
     }
-    std::fs::write(path, page(name, &b)).map_err(io_err(path))
+    Ok(crate::output::write_atomic(path, page(name, &b).as_bytes())?)
 }
 
 /// The report of a scenario with variants.
@@ -335,5 +338,5 @@ pub(crate) fn write_variants(
         let _ = write!(b, "<p>Animation of variant {}.</p>", esc(vname));
     }
     animation(&mut b, gif)?;
-    std::fs::write(path, page(name, &b)).map_err(io_err(path))
+    Ok(crate::output::write_atomic(path, page(name, &b).as_bytes())?)
 }

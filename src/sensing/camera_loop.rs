@@ -193,7 +193,7 @@ impl CameraSensing {
                 .iter()
                 .map(|o| o.geometry.radius_m() / cam.metres_per_pixel_at(o.path.start_m[2])),
         );
-        tracker.prepare_templates(&radii);
+        tracker.prepare_templates(&radii, cam.width_px.min(cam.height_px));
         let xy = |p: &[f64; 3]| Vector2::new(p[0], p[1]);
         let onboard = Onboard {
             depth_sigma_m: cfg.noise.depth_sigma_m,

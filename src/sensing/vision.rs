@@ -230,10 +230,14 @@ impl Tracker {
         &self.cfg
     }
 
-    /// Draw the templates for discs of these radii (px) now rather than on first use.
-    pub fn prepare_templates(&mut self, radii_px: &[f64]) {
+    /// Draw the templates for discs of these radii (px) now rather than on first use; radii
+    /// whose template would not fit in an image whose shorter side is `image_side_px` are
+    /// skipped (no such disc can ever be matched).
+    pub fn prepare_templates(&mut self, radii_px: &[f64], image_side_px: u32) {
         for r in radii_px {
-            self.template(*r);
+            if template_fits(*r, image_side_px) {
+                self.template(*r);
+            }
         }
     }
 
@@ -366,6 +370,11 @@ impl Tracker {
         radius_px: f64,
         reach_px: f64,
     ) -> Option<(f64, Vector2<f64>)> {
+        // A disc whose template is larger than the image is never matched: do not draw it
+        // (a body near the camera would ask for a template of any size).
+        if !template_fits(radius_px, image.width().min(image.height())) {
+            return None;
+        }
         let tpl = self.template(radius_px);
         let side = tpl.width() as f64;
         let rect = Rect::around(
@@ -825,6 +834,11 @@ fn merge_rects(mut rects: Vec<Rect>) -> Vec<Rect> {
         }
     }
     rects
+}
+
+/// True when the template of a disc of `radius_px` fits in an image side of `side_px`.
+fn template_fits(radius_px: f64, side_px: u32) -> bool {
+    radius_px.is_finite() && 2.0 * (radius_px.max(0.5).ceil() + 3.0) < f64::from(side_px)
 }
 
 /// An antialiased disc of `radius_px` (255 inside) centred in a square with a 3 px empty rim.

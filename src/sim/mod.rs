@@ -74,6 +74,14 @@ pub enum SimError {
         /// Simulated time, s.
         t_s: f64,
     },
+    /// A body's state stopped being finite or ran away: the integration diverged.
+    #[error("the physics diverged: {body}'s state is not finite or out of range at t = {t_s:.3} s")]
+    Diverged {
+        /// The body's id.
+        body: String,
+        /// Simulated time, s.
+        t_s: f64,
+    },
     /// An earlier step failed; the run cannot go on.
     #[error("the run failed earlier: {0}")]
     Failed(String),

@@ -139,7 +139,7 @@ pub(super) fn control_step(
     d.frames.clear();
     let mut camera_fault = None;
     for _ in 0..model.physics_steps_per_control() {
-        physics_step(model, d);
+        physics_step(model, d)?;
         if let (Some(cam), None) = (camera.as_mut(), &camera_fault) {
             camera_fault = camera_stage(model, cam, d).err();
         }
@@ -158,8 +158,38 @@ pub(super) fn control_step(
     }
 }
 
-/// currents → actuate → physics → measure, for one physics step.
-fn physics_step(model: &Model, d: &mut Data) {
+/// Largest |position| (m) and |velocity| (m/s) of a body before the run counts as diverged:
+/// far beyond any validated scenario, where rapier's f32 state no longer means anything.
+const DIVERGED_POSITION_M: f64 = 1e6;
+const DIVERGED_SPEED_MPS: f64 = 1e4;
+
+/// guard: (world) => an error when a body's state is not finite or has run away (the
+/// integration diverged), before any metric or output sees it.
+fn guard(model: &Model, d: &Data) -> Result<(), SimError> {
+    let robots = d.world.robot_states();
+    let obstacles = d.world.obstacle_states();
+    let ids = model
+        .robots()
+        .iter()
+        .map(|r| &r.id)
+        .chain(model.obstacles().iter().map(|o| &o.id));
+    for (s, id) in robots.iter().chain(&obstacles).zip(ids) {
+        let ok = s.position_m.iter().all(|v| v.is_finite() && v.abs() <= DIVERGED_POSITION_M)
+            && s.velocity_mps.iter().all(|v| v.is_finite() && v.abs() <= DIVERGED_SPEED_MPS)
+            && s.yaw_rad.is_finite()
+            && s.yaw_rate_radps.is_finite();
+        if !ok {
+            return Err(SimError::Diverged {
+                body: id.clone(),
+                t_s: d.clock.physics_time_s(model),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// currents → actuate → physics → guard → measure, for one physics step.
+fn physics_step(model: &Model, d: &mut Data) -> Result<(), SimError> {
     let dt_s = model.physics_dt_s();
     let states = d.world.robot_states();
     let n = states.len();
@@ -192,6 +222,7 @@ fn physics_step(model: &Model, d: &mut Data) {
     // physics: (wrenches, currents) => world at t + dt, pair distances
     let pairs = d.world.step(t0_s, t1_s, &wrenches, &water).to_vec();
     let t_after_s = d.clock.physics_time_s(model);
+    guard(model, d)?;
 
     // measure: (world, pairs, wrenches) => metrics
     let robot_positions: Vec<Vector3<f64>> = d
@@ -229,6 +260,7 @@ fn physics_step(model: &Model, d: &mut Data) {
                 .observe_pair_at(k, t_after_s, s.centre_distance_m, s.touching, positions);
         }
     }
+    Ok(())
 }
 
 /// camera: (world truth, t) => frame => tracker fixes => filters, when a frame is due.

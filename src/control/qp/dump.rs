@@ -2,7 +2,7 @@
 //! solver settings, the solution and the status, so the QP can be re-solved with any solver.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::SupportedConeT;
+use clarabel::solver::{DefaultSettings, SupportedConeT};
 use serde::{Deserialize, Serialize};
 
 use super::{decode_dtau, QpForm, QpProblem, QpSolution, QpSolver};
@@ -43,19 +43,45 @@ pub struct ConeDump {
     pub dim: usize,
 }
 
-/// The solver settings a dump was solved with.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SettingsDump {
-    /// Iteration limit.
-    pub max_iter: u32,
-    /// Always false here.
-    pub verbose: bool,
-    /// Always false here (needed for data updates).
-    pub presolve_enable: bool,
-    /// clarabel's gap tolerance (absolute).
-    pub tol_gap_abs: f64,
-    /// clarabel's feasibility tolerance.
-    pub tol_feas: f64,
+/// Every setting of clarabel's [`DefaultSettings`] a dump was solved with, as clarabel names
+/// them (`max_iter`, `tol_gap_abs`, `tol_gap_rel`, `iterative_refinement_enable`, …), so that
+/// a re-solve with clarabel uses exactly shoal's settings: deserialize them as clarabel's
+/// `DefaultSettings` (a setting clarabel adds later is written too). `time_limit` is `null`
+/// when there is none (JSON has no infinity).
+#[derive(Debug, Clone)]
+pub struct SettingsDump(pub DefaultSettings<f64>);
+
+impl SettingsDump {
+    /// The settings as a JSON object (`time_limit` null when infinite).
+    fn to_json(&self) -> serde_json::Value {
+        // serde_json writes a non-finite number as null.
+        serde_json::to_value(&self.0).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+impl PartialEq for SettingsDump {
+    fn eq(&self, other: &Self) -> bool {
+        self.to_json() == other.to_json()
+    }
+}
+
+impl Serialize for SettingsDump {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.to_json().serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for SettingsDump {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let mut value = serde_json::Value::deserialize(deserializer)?;
+        // A null (an infinite time limit) is clarabel's default, which an absent field gets.
+        if let Some(map) = value.as_object_mut() {
+            map.retain(|_, v| !v.is_null());
+        }
+        serde_json::from_value(value)
+            .map(SettingsDump)
+            .map_err(serde::de::Error::custom)
+    }
 }
 
 /// One step's QP as clarabel saw it, and its outcome: serde_json serializable, for inspection
@@ -153,13 +179,7 @@ impl QpSolver {
             a: CscDump::from(&qp.a),
             b: qp.b.clone(),
             cones,
-            settings: SettingsDump {
-                max_iter: settings.max_iter,
-                verbose: settings.verbose,
-                presolve_enable: settings.presolve_enable,
-                tol_gap_abs: settings.tol_gap_abs,
-                tol_feas: settings.tol_feas,
-            },
+            settings: SettingsDump(settings),
             solution,
             status,
             iterations,

@@ -431,6 +431,6 @@ mod tests {
         let back: QpDump = serde_json::from_str(&text).unwrap();
         assert_eq!(back.status, "MaxIterations");
         assert_eq!(back.a.nzval.len(), qp.a.nzval.len());
-        assert!(!back.settings.verbose && !back.settings.presolve_enable);
+        assert!(!back.settings.0.verbose && !back.settings.0.presolve_enable);
     }
 }
