@@ -178,13 +178,12 @@ fn an_interrupted_run_leaves_a_readable_partial_summary_and_trajectory() {
         tmp.path(),
         shoal::run::RunOptions {
             interrupt: Some(flag),
-            dump_qp: Vec::new(),
-            frames_every: None,
             progress: Some(Box::new(move |done, _| {
                 if done == 10 {
                     setter.store(true, Ordering::SeqCst);
                 }
             })),
+            ..Default::default()
         },
     )
     .unwrap();

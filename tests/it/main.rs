@@ -2,9 +2,13 @@
 
 use std::process::{Command, Output};
 
-/// The `shoal` binary under test.
+/// The `shoal` binary under test: this build's, or the one `SHOAL_TEST_BIN` names (to show
+/// that a regression test fails on an older build).
 pub fn shoal() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_shoal"))
+    match std::env::var_os("SHOAL_TEST_BIN") {
+        Some(bin) => Command::new(bin),
+        None => Command::new(env!("CARGO_BIN_EXE_shoal")),
+    }
 }
 
 /// Runs `cmd` and asserts that it succeeded (its stderr in the message); returns its output.
@@ -26,6 +30,8 @@ mod check;
 mod cli;
 mod control;
 mod currents;
+mod fuzz;
+mod hardening;
 mod mcap;
 mod paper;
 mod physics;

@@ -127,6 +127,8 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
                 world_from_camera: [[0.0; 4]; 4],
                 pixel_from_world: [[0.0; 4]; 3],
                 distortion_k: [0.0; 2],
+                refractive_index: 1.333,
+                water_surface_z_m: 0.0,
             },
             bodies: Vec::new(),
             labels: Vec::new(),
@@ -211,7 +213,10 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
     let obstacles: Vec<&Row> = rows.iter().filter(|r| r.kind == "obstacle").collect();
     assert!(!robots.is_empty() && !obstacles.is_empty());
     assert_eq!(robots[0].id, robot_id);
-    let obstacle_id = obstacles[0].id.clone();
+    // Topics and frame ids carry the bodies' ROS 2 names.
+    let ros = |id: &str| shoal::mcap_log::ros_names([id]).remove(id).unwrap();
+    let robot_id = ros(&robot_id);
+    let obstacle_id = ros(&obstacles[0].id);
 
     let expected_schemas = [
         ("/clock".to_string(), "rosgraph_msgs/msg/Clock"),
@@ -253,7 +258,7 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
     // One message per trajectory row (per step for /clock and /tf, per frame for the camera).
     let n = |id: &str, col: &str| {
         rows.iter()
-            .filter(|r| r.id == id && r.cols.contains_key(col))
+            .filter(|r| ros(&r.id) == id && r.cols.contains_key(col))
             .count()
     };
     assert_eq!(counts["/clock"], steps);
@@ -277,11 +282,11 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
     // Decode a few Odometry and WrenchStamped messages by hand.
     let mut moving = 0;
     for r in robots.iter().step_by(7) {
-        let data = &odom[&(r.id.clone(), r.t_ns)];
+        let data = &odom[&(ros(&r.id), r.t_ns)];
         let mut c = Cdr::new(data);
         assert_eq!(c.stamp_ns(), r.t_ns);
         assert_eq!(c.string(), "world");
-        assert_eq!(c.string(), r.id);
+        assert_eq!(c.string(), ros(&r.id));
         let p = c.f64s::<3>();
         let q = c.f64s::<4>();
         let _pose_cov = c.f64s::<36>();
@@ -319,7 +324,7 @@ fn a_short_run_reads_back_from_mcap_with_the_trajectory_values() {
             moving += 1;
         }
 
-        let data = &wrench[&(r.id.clone(), r.t_ns)];
+        let data = &wrench[&(ros(&r.id), r.t_ns)];
         let mut c = Cdr::new(data);
         assert_eq!(c.stamp_ns(), r.t_ns);
         assert_eq!(c.string(), "world");

@@ -256,12 +256,12 @@ fn cli_no_plots_then_plot_subcommand() {
     assert!(!dir.join("plots").exists());
     crate::run_ok(crate::shoal().args(["plot"]).arg(&dir));
     check_dir(&dir, &[], &[]);
-    // A folder that is not a run is an error, not a panic.
+    // A folder that is not a run is bad input (exit 2), not a panic.
     let out = crate::shoal()
         .args(["plot"])
         .arg(tmp.path())
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot plot"));
 }
