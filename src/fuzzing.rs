@@ -57,7 +57,10 @@ pub fn load_and_step(data: &[u8]) -> bool {
         if let Some(r) = sim.last_step() {
             for s in r.robots.iter().chain(&r.obstacles) {
                 assert!(
-                    s.position_m.iter().chain(s.velocity_mps.iter()).all(|v| v.is_finite())
+                    s.position_m
+                        .iter()
+                        .chain(s.velocity_mps.iter())
+                        .all(|v| v.is_finite())
                         && s.yaw_rad.is_finite(),
                     "a non-finite state was recorded: {s:?}"
                 );

@@ -132,9 +132,7 @@ impl FolderArgs {
 fn folder_exit(e: &shoal::output::OutputError) -> ExitCode {
     use shoal::output::OutputError;
     match e {
-        OutputError::NotEmpty { .. } | OutputError::Unsafe { .. } => {
-            ExitCode::from(EXIT_BAD_INPUT)
-        }
+        OutputError::NotEmpty { .. } | OutputError::Unsafe { .. } => ExitCode::from(EXIT_BAD_INPUT),
         _ => ExitCode::FAILURE,
     }
 }
@@ -435,7 +433,9 @@ fn check(args: CheckArgs, quiet: bool) -> ExitCode {
     }
     let unfinished = report.unfinished();
     if unfinished > 0 {
-        eprintln!("interrupted: {unfinished} case(s) did not finish (marked ERROR or FAIL `complete`)");
+        eprintln!(
+            "interrupted: {unfinished} case(s) did not finish (marked ERROR or FAIL `complete`)"
+        );
     }
     match check::write_repros(&report, &args.repro, Some(&interrupt)) {
         Ok(dirs) => {
@@ -508,16 +508,16 @@ fn run(
 ) -> anyhow::Result<ExitCode> {
     let out_dir = out.unwrap_or_else(|| shoal::run::default_out_dir(model));
     // The folder stays locked until the plots and the log are written too.
-    let folder = shoal::output::RunFolder::create(
-        &out_dir,
-        shoal::output::FolderKind::Run,
-        outputs.folder,
-    )?;
+    let folder =
+        shoal::output::RunFolder::create(&out_dir, shoal::output::FolderKind::Run, outputs.folder)?;
     // After a signal, stop: no plots, no log (`shoal plot DIR` makes them later).
     let stopped = || {
         let raised = interrupt.load(Ordering::SeqCst);
         if raised && !quiet {
-            println!("  interrupted: no plots or log (shoal plot {})", out_dir.display());
+            println!(
+                "  interrupted: no plots or log (shoal plot {})",
+                out_dir.display()
+            );
         }
         raised
     };

@@ -499,12 +499,11 @@ pub fn run_variants_in(
     };
     for (name, m) in &variants {
         let dir = folder.join(&variant_dir_name(name))?;
-        let summary = run_model(m, &dir, make_options(name)).map_err(|source| {
-            VariantsError::Run {
+        let summary =
+            run_model(m, &dir, make_options(name)).map_err(|source| VariantsError::Run {
                 name: name.clone(),
                 source,
-            }
-        })?;
+            })?;
         let stopped = !summary.complete;
         combined.variants.push(VariantSummary {
             name: name.clone(),

@@ -665,8 +665,14 @@ pub fn write_repros(
             b_position_m: w.b_position_m,
         });
         let png = dir.join("violation.png");
-        picture::draw_moment(&r.case.model, violation.t_s, highlight.as_ref(), &png, interrupt)
-            .map_err(|e| write_err(&png)(e.to_string()))?;
+        picture::draw_moment(
+            &r.case.model,
+            violation.t_s,
+            highlight.as_ref(),
+            &png,
+            interrupt,
+        )
+        .map_err(|e| write_err(&png)(e.to_string()))?;
         written.push(dir);
     }
     Ok(written)

@@ -283,7 +283,10 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
     }
     let fixes: Vec<CameraFix> = fixes
         .into_iter()
-        .map(|f| CameraFix { id: ros(&f.id), ..f })
+        .map(|f| CameraFix {
+            id: ros(&f.id),
+            ..f
+        })
         .collect();
     let mut fixes = fixes.into_iter().peekable();
     let path = dir.join("run.mcap");

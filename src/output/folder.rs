@@ -319,10 +319,7 @@ pub fn temp_beside(path: &Path, suffix: &str) -> Result<(File, PathBuf), OutputE
         .unwrap_or_default();
     let prefix = format!("{TEMP_PREFIX}{name}.");
     let mut builder = tempfile::Builder::new();
-    builder
-        .prefix(&prefix)
-        .suffix(suffix)
-        .rand_bytes(10);
+    builder.prefix(&prefix).suffix(suffix).rand_bytes(10);
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
@@ -360,15 +357,19 @@ mod tests {
         for bad in ["", ".", "..", "a/b", "../x", "/etc/passwd", "a\0b"] {
             assert!(join_inside(dir, bad).is_err(), "{bad:?}");
         }
-        assert_eq!(join_inside(dir, "qp_1.json").unwrap(), dir.join("qp_1.json"));
+        assert_eq!(
+            join_inside(dir, "qp_1.json").unwrap(),
+            dir.join("qp_1.json")
+        );
     }
 
     #[test]
     fn a_second_claim_is_refused_while_the_first_holds() {
         let tmp = tempfile::tempdir().unwrap();
-        let first = RunFolder::create(tmp.path(), FolderKind::Run, FolderPolicy::default()).unwrap();
-        let err = RunFolder::create(tmp.path(), FolderKind::Run, FolderPolicy::default())
-            .unwrap_err();
+        let first =
+            RunFolder::create(tmp.path(), FolderKind::Run, FolderPolicy::default()).unwrap();
+        let err =
+            RunFolder::create(tmp.path(), FolderKind::Run, FolderPolicy::default()).unwrap_err();
         assert!(matches!(err, OutputError::InUse { .. }), "{err}");
         drop(first);
         RunFolder::create(tmp.path(), FolderKind::Run, FolderPolicy::default()).unwrap();
@@ -379,8 +380,8 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         fs::write(tmp.path().join("notes.txt"), "mine").unwrap();
         fs::create_dir(tmp.path().join("plots")).unwrap();
-        let err = RunFolder::create(tmp.path(), FolderKind::Run, FolderPolicy::default())
-            .unwrap_err();
+        let err =
+            RunFolder::create(tmp.path(), FolderKind::Run, FolderPolicy::default()).unwrap_err();
         assert!(matches!(err, OutputError::NotEmpty { .. }), "{err}");
         assert!(!tmp.path().join(LOCK_FILE).exists());
         assert!(tmp.path().join("plots").exists());
@@ -400,7 +401,11 @@ mod tests {
         fs::write(&target, "keep").unwrap();
         let out = tmp.path().join("summary.json");
         let (mut f, p) = temp_beside(&out, ".tmp").unwrap();
-        assert!(p.file_name().unwrap().to_string_lossy().starts_with(TEMP_PREFIX));
+        assert!(p
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .starts_with(TEMP_PREFIX));
         f.write_all(b"x").unwrap();
         assert_eq!(fs::read_to_string(&target).unwrap(), "keep");
     }

@@ -98,25 +98,25 @@ pub(crate) fn write_gif(data: &RunData, path: &Path) -> Result<(), PlotError> {
     };
     let mut bytes = Vec::new();
     {
-    let mut enc = GifEncoder::new_with_speed(&mut bytes, 20);
-    enc.set_repeat(Repeat::Infinite)
-        .map_err(|e| gif_err(e.to_string()))?;
-    let mut rgb = vec![255u8; (GIF_W * GIF_H * 3) as usize];
-    for &k in &frames {
-        rgb.fill(255);
-        if n > 0 {
-            draw_frame(data, k, &mut rgb).map_err(gif_err)?;
-        }
-        let rgba: Vec<u8> = rgb
-            .chunks_exact(3)
-            .flat_map(|p| [p[0], p[1], p[2], 255])
-            .collect();
-        let img = RgbaImage::from_raw(GIF_W, GIF_H, rgba)
-            .ok_or_else(|| gif_err("frame buffer of the wrong size".to_string()))?;
-        let frame = Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(1000 / FPS, 1));
-        enc.encode_frame(frame)
+        let mut enc = GifEncoder::new_with_speed(&mut bytes, 20);
+        enc.set_repeat(Repeat::Infinite)
             .map_err(|e| gif_err(e.to_string()))?;
-    }
+        let mut rgb = vec![255u8; (GIF_W * GIF_H * 3) as usize];
+        for &k in &frames {
+            rgb.fill(255);
+            if n > 0 {
+                draw_frame(data, k, &mut rgb).map_err(gif_err)?;
+            }
+            let rgba: Vec<u8> = rgb
+                .chunks_exact(3)
+                .flat_map(|p| [p[0], p[1], p[2], 255])
+                .collect();
+            let img = RgbaImage::from_raw(GIF_W, GIF_H, rgba)
+                .ok_or_else(|| gif_err("frame buffer of the wrong size".to_string()))?;
+            let frame = Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(1000 / FPS, 1));
+            enc.encode_frame(frame)
+                .map_err(|e| gif_err(e.to_string()))?;
+        }
     }
     Ok(crate::output::write_atomic(path, &bytes)?)
 }

@@ -24,9 +24,7 @@ pub fn plottable(v: f64) -> bool {
 pub(crate) fn check_plottable_json(path: &Path, text: &str) -> Result<(), PlotError> {
     fn walk(v: &serde_json::Value) -> Option<f64> {
         match v {
-            serde_json::Value::Number(n) if n.is_f64() => {
-                n.as_f64().filter(|x| !plottable(*x))
-            }
+            serde_json::Value::Number(n) if n.is_f64() => n.as_f64().filter(|x| !plottable(*x)),
             serde_json::Value::Array(a) => a.iter().find_map(walk),
             serde_json::Value::Object(o) => o.values().find_map(walk),
             _ => None,

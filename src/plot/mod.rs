@@ -79,7 +79,10 @@ impl PlotError {
     /// True when the folder is not what a shoal run leaves (missing, unreadable or not parseable
     /// files): bad input, exit status 2; otherwise writing failed.
     pub fn is_bad_input(&self) -> bool {
-        matches!(self, Self::Read { .. } | Self::Parse { .. } | Self::Scenario { .. })
+        matches!(
+            self,
+            Self::Read { .. } | Self::Parse { .. } | Self::Scenario { .. }
+        )
     }
 }
 

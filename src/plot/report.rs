@@ -289,7 +289,10 @@ pub(crate) fn write_single(
     if let Some(run_dir) = path.parent() {
         camera_frames(&mut b, run_dir)?;
     }
-    Ok(crate::output::write_atomic(path, page(name, &b).as_bytes())?)
+    Ok(crate::output::write_atomic(
+        path,
+        page(name, &b).as_bytes(),
+    )?)
 }
 
 /// The report of a scenario with variants.
@@ -338,5 +341,8 @@ pub(crate) fn write_variants(
         let _ = write!(b, "<p>Animation of variant {}.</p>", esc(vname));
     }
     animation(&mut b, gif)?;
-    Ok(crate::output::write_atomic(path, page(name, &b).as_bytes())?)
+    Ok(crate::output::write_atomic(
+        path,
+        page(name, &b).as_bytes(),
+    )?)
 }

@@ -505,7 +505,10 @@ impl Bounds<'_> {
         if t.marker_palette_rgb.len() > MAX_PATH_POINTS {
             self.push(
                 "sensing.tracker.marker_palette_rgb",
-                format!("holds {} colours, at most {MAX_PATH_POINTS}", t.marker_palette_rgb.len()),
+                format!(
+                    "holds {} colours, at most {MAX_PATH_POINTS}",
+                    t.marker_palette_rgb.len()
+                ),
             );
         }
         self.length("sensing.tracker.marker_radius_m", t.marker_radius_m);

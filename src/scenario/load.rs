@@ -867,7 +867,9 @@ impl Locator<'_> {
             .set
             .iter()
             .map(|(path, value)| {
-                let arg = Override::new(path, &value.to_string()).ok().map(|o| o.to_string());
+                let arg = Override::new(path, &value.to_string())
+                    .ok()
+                    .map(|o| o.to_string());
                 (path.clone(), arg)
             })
             .collect();
@@ -887,9 +889,7 @@ impl Locator<'_> {
         };
         let issues = match error {
             ScenarioError::Io { source, .. } => vec![ScenarioIssue {
-                origin: IssueOrigin::Set {
-                    arg: String::new(),
-                },
+                origin: IssueOrigin::Set { arg: String::new() },
                 field: "(scenario)".to_string(),
                 message: source.to_string(),
             }],

@@ -138,7 +138,10 @@ fn distinct_issues(issues: Vec<FieldIssue>, non_finite: &[FieldIssue]) -> Vec<Fi
         let contains = |sep: char| {
             let prefix = format!("{path}{sep}");
             nf_paths
-                .range::<str, _>((std::ops::Bound::Included(prefix.as_str()), std::ops::Bound::Unbounded))
+                .range::<str, _>((
+                    std::ops::Bound::Included(prefix.as_str()),
+                    std::ops::Bound::Unbounded,
+                ))
                 .next()
                 .is_some_and(|p| p.starts_with(&prefix))
         };

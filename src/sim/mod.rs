@@ -75,7 +75,9 @@ pub enum SimError {
         t_s: f64,
     },
     /// A body's state stopped being finite or ran away: the integration diverged.
-    #[error("the physics diverged: {body}'s state is not finite or out of range at t = {t_s:.3} s")]
+    #[error(
+        "the physics diverged: {body}'s state is not finite or out of range at t = {t_s:.3} s"
+    )]
     Diverged {
         /// The body's id.
         body: String,

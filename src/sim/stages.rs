@@ -174,8 +174,13 @@ fn guard(model: &Model, d: &Data) -> Result<(), SimError> {
         .map(|r| &r.id)
         .chain(model.obstacles().iter().map(|o| &o.id));
     for (s, id) in robots.iter().chain(&obstacles).zip(ids) {
-        let ok = s.position_m.iter().all(|v| v.is_finite() && v.abs() <= DIVERGED_POSITION_M)
-            && s.velocity_mps.iter().all(|v| v.is_finite() && v.abs() <= DIVERGED_SPEED_MPS)
+        let ok = s
+            .position_m
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= DIVERGED_POSITION_M)
+            && s.velocity_mps
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= DIVERGED_SPEED_MPS)
             && s.yaw_rad.is_finite()
             && s.yaw_rate_radps.is_finite();
         if !ok {

@@ -31,7 +31,11 @@ pub(crate) struct Ended {
 
 impl Ended {
     pub fn assert_no_crash(&self, what: &str) {
-        assert!(!self.timed_out, "{what}: hung past the cap\n{}", self.stderr);
+        assert!(
+            !self.timed_out,
+            "{what}: hung past the cap\n{}",
+            self.stderr
+        );
         assert!(
             self.code.is_some(),
             "{what}: killed by a signal (abort, out of memory)\n{}",
@@ -137,7 +141,13 @@ fn refused(file: &str, sets: &[&str], field: &str) -> Ended {
 /// `shoal run` into `out` with `args` under the caps.
 fn run(out: &Path, file: &str, args: &[&str]) -> Ended {
     let f = repo(file);
-    let mut all = vec!["run", "--quiet", "--out", out.to_str().unwrap(), f.to_str().unwrap()];
+    let mut all = vec![
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        f.to_str().unwrap(),
+    ];
     all.extend_from_slice(args);
     capped(&all)
 }
@@ -220,7 +230,13 @@ fn camera_field_of_view_too_narrow_for_the_tracker_templates_is_refused() {
     let e = run(
         &tmp.path().join("out"),
         "scenarios/single_line.toml",
-        &["--no-plots", "--set", "duration_s=1", "--set", "sensing.camera.fov_deg=0.001"],
+        &[
+            "--no-plots",
+            "--set",
+            "duration_s=1",
+            "--set",
+            "sensing.camera.fov_deg=0.001",
+        ],
     );
     e.assert_no_crash("truth");
     assert_eq!(e.code, Some(0), "{}", e.stderr);
@@ -267,7 +283,11 @@ fn physics_step_too_small_to_ever_finish_is_refused() {
     // Ten million steps is the most a run may take.
     refused(
         "scenarios/single_line.toml",
-        &["physics_dt_s=1e-5", "control_period_s=1e-4", "duration_s=1000"],
+        &[
+            "physics_dt_s=1e-5",
+            "control_period_s=1e-4",
+            "duration_s=1000",
+        ],
         "duration_s",
     );
 }
@@ -360,8 +380,14 @@ fn sigint_sigterm_and_sighup_end_a_run_interrupted_with_whole_rows() {
         let s = summary(&out);
         assert_eq!(s["status"], "interrupted", "{signal}");
         let rows = shoal::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
-        assert!(!rows.is_empty() && rows.len() % 2 == 0, "{signal}: whole steps of 2 bodies");
-        assert!(!out.join("plots").exists(), "{signal}: plotted after the signal");
+        assert!(
+            !rows.is_empty() && rows.len() % 2 == 0,
+            "{signal}: whole steps of 2 bodies"
+        );
+        assert!(
+            !out.join("plots").exists(),
+            "{signal}: plotted after the signal"
+        );
     }
 }
 
@@ -444,7 +470,11 @@ fn hundreds_of_robots_at_one_point_are_reported_in_a_bounded_list() {
     e.assert_no_crash("200 robots");
     assert_eq!(e.code, Some(2));
     // 19 900 overlaps: the first hundred are listed, the rest counted.
-    assert!(e.stderr.lines().count() <= 102, "{} lines", e.stderr.lines().count());
+    assert!(
+        e.stderr.lines().count() <= 102,
+        "{} lines",
+        e.stderr.lines().count()
+    );
     assert!(e.stderr.contains("more problems"), "{}", e.stderr);
     std::fs::write(&file, robots_at_one_point(1000)).unwrap();
     let e = capped(&["validate", file.to_str().unwrap()]);
@@ -522,7 +552,11 @@ fn dump_qp_of_a_robot_id_with_path_separators_stays_inside_out() {
 fn temp_files_are_not_followed_through_symlinks_planted_under_their_names() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
-    let e = run(&out, "scenarios/single_line.toml", &["--no-plots", "--set", "duration_s=1"]);
+    let e = run(
+        &out,
+        "scenarios/single_line.toml",
+        &["--no-plots", "--set", "duration_s=1"],
+    );
     assert_eq!(e.code, Some(0), "{}", e.stderr);
     let victim = tmp.path().join("victim");
     std::fs::write(&victim, "precious").unwrap();
@@ -534,7 +568,11 @@ fn temp_files_are_not_followed_through_symlinks_planted_under_their_names() {
     ] {
         std::os::unix::fs::symlink(&victim, out.join(name)).unwrap();
     }
-    let e = run(&out, "scenarios/single_line.toml", &["--no-plots", "--set", "duration_s=1"]);
+    let e = run(
+        &out,
+        "scenarios/single_line.toml",
+        &["--no-plots", "--set", "duration_s=1"],
+    );
     e.assert_no_crash("second run");
     assert_eq!(e.code, Some(0), "{}", e.stderr);
     assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
@@ -572,7 +610,9 @@ fn a_second_run_into_a_folder_in_use_is_refused_and_mixes_nothing() {
     second.assert_no_crash("second");
     assert_ne!(second.code, Some(0), "the second run went ahead");
     assert!(second.stderr.contains("in use"), "{}", second.stderr);
-    let _ = Command::new("kill").args(["-INT", &first.id().to_string()]).status();
+    let _ = Command::new("kill")
+        .args(["-INT", &first.id().to_string()])
+        .status();
     let status = first.wait().unwrap();
     assert_eq!(status.code(), Some(1));
     let s = summary(&out);
@@ -606,11 +646,24 @@ fn a_second_run_removes_the_first_runs_frames_tracker_and_camera_topics() {
     let e = run(
         &out,
         "scenarios/crossing_obstacle.toml",
-        &["--no-plots", "--mcap", "--set", "duration_s=1", "--set", "sensing.mode=truth"],
+        &[
+            "--no-plots",
+            "--mcap",
+            "--set",
+            "duration_s=1",
+            "--set",
+            "sensing.mode=truth",
+        ],
     );
     assert_eq!(e.code, Some(0), "{}", e.stderr);
-    assert!(!out.join("frames").exists(), "the first run's frames/ stayed");
-    assert!(!out.join("tracker.csv").exists(), "the first run's tracker.csv stayed");
+    assert!(
+        !out.join("frames").exists(),
+        "the first run's frames/ stayed"
+    );
+    assert!(
+        !out.join("tracker.csv").exists(),
+        "the first run's tracker.csv stayed"
+    );
     let bytes = std::fs::read(out.join("run.mcap")).unwrap();
     let summary = ::mcap::Summary::read(&bytes).unwrap().unwrap();
     for c in summary.channels.values() {
@@ -628,7 +681,11 @@ fn a_foreign_non_empty_folder_is_refused_without_force() {
     let out = tmp.path().join("mine");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("notes.txt"), "mine").unwrap();
-    let e = run(&out, "scenarios/single_line.toml", &["--no-plots", "--set", "duration_s=1"]);
+    let e = run(
+        &out,
+        "scenarios/single_line.toml",
+        &["--no-plots", "--set", "duration_s=1"],
+    );
     assert_eq!(e.code, Some(2), "{}", e.stderr);
     assert!(e.stderr.contains("--force"), "{}", e.stderr);
     let e = run(
@@ -637,7 +694,10 @@ fn a_foreign_non_empty_folder_is_refused_without_force() {
         &["--no-plots", "--force", "--set", "duration_s=1"],
     );
     assert_eq!(e.code, Some(0), "{}", e.stderr);
-    assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
 }
 
 #[test]
@@ -696,7 +756,10 @@ fn replay_sh_does_not_run_a_line_break_in_the_scenario_path() {
         .status()
         .unwrap();
     assert!(status.success());
-    assert!(!tmp.path().join("PWNED").exists(), "replay.sh ran a line of the path");
+    assert!(
+        !tmp.path().join("PWNED").exists(),
+        "replay.sh ran a line of the path"
+    );
     assert!(!script.parent().unwrap().join("PWNED").exists());
 }
 
@@ -729,7 +792,13 @@ fn a_write_error_mid_run_marks_the_run_failed_with_whole_rows() {
     assert_eq!(e.code, Some(1), "{}", e.stderr);
     let s = summary(&out);
     assert_eq!(s["status"], "failed");
-    assert!(s["stop_reason"].as_str().unwrap().contains("trajectory.csv"), "{s}");
+    assert!(
+        s["stop_reason"]
+            .as_str()
+            .unwrap()
+            .contains("trajectory.csv"),
+        "{s}"
+    );
     let rows = shoal::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
     assert!(!rows.is_empty());
     let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
@@ -760,9 +829,15 @@ fn pool_longer_than_f32_resolves_is_refused_not_spurious_wall_contacts() {
 fn tracker_fields_documented_at_least_one_or_ordered_are_refused() {
     for (set, field) in [
         ("sensing.tracker.acquire_stride_px=0", "acquire_stride_px"),
-        ("sensing.tracker.area_ratio_range=[1.6, 0.7]", "area_ratio_range"),
+        (
+            "sensing.tracker.area_ratio_range=[1.6, 0.7]",
+            "area_ratio_range",
+        ),
         ("sensing.filter.lost_after_frames=0", "lost_after_frames"),
-        ("sensing.tracker.morphology_radius_px=200", "morphology_radius_px"),
+        (
+            "sensing.tracker.morphology_radius_px=200",
+            "morphology_radius_px",
+        ),
     ] {
         refused("scenarios/pool_formation.toml", &[set], field);
     }
@@ -802,7 +877,10 @@ fn ros2_topic_problem(topic: &str) -> Option<String> {
         if token.starts_with(|c: char| c.is_ascii_digit()) {
             return Some(format!("token `{token}` starts with a digit"));
         }
-        if let Some(c) = token.chars().find(|c| !(c.is_ascii_alphanumeric() || *c == '_')) {
+        if let Some(c) = token
+            .chars()
+            .find(|c| !(c.is_ascii_alphanumeric() || *c == '_'))
+        {
             return Some(format!("`{c}` is not allowed"));
         }
     }
@@ -812,7 +890,14 @@ fn ros2_topic_problem(topic: &str) -> Option<String> {
 #[test]
 fn ros2_topic_rules_check_themselves() {
     assert_eq!(ros2_topic_problem("/robot_1/odom"), None);
-    for bad in ["/robot-1/odom", "robot/odom", "/1robot/odom", "/a//b", "/a/", "/a__b"] {
+    for bad in [
+        "/robot-1/odom",
+        "robot/odom",
+        "/1robot/odom",
+        "/a//b",
+        "/a/",
+        "/a__b",
+    ] {
         assert!(ros2_topic_problem(bad).is_some(), "{bad}");
     }
 }
@@ -852,7 +937,10 @@ fn mcap_topics_are_ros2_legal_and_the_id_to_name_mapping_is_in_the_metadata() {
     }
     let mapping = mapping.expect("no shoal.ros_names metadata");
     assert_eq!(mapping.get("Robot-1").map(String::as_str), Some("robot_1"));
-    assert_eq!(mapping.get("2nd obstacle").map(String::as_str), Some("b_2nd_obstacle"));
+    assert_eq!(
+        mapping.get("2nd obstacle").map(String::as_str),
+        Some("b_2nd_obstacle")
+    );
 }
 
 /// Where the camera of `gt` sees world point `p`: the refracted surface point (Snell's law at
@@ -881,7 +969,11 @@ fn reproject(gt: &serde_json::Value, p: [f64; 3]) -> [f64; 2] {
                 lo = mid;
             }
         }
-        let s = if reach > 0.0 { 0.5 * (lo + hi) / reach } else { 0.0 };
+        let s = if reach > 0.0 {
+            0.5 * (lo + hi) / reach
+        } else {
+            0.0
+        };
         [c[0] + ax * s, c[1] + ay * s, z0]
     } else {
         p
@@ -932,8 +1024,7 @@ fn frame_ground_truth_reprojects_centre_px_and_the_dataset_holds_its_scenario() 
     let mut checked = 0;
     for entry in std::fs::read_dir(out.join("gt")).unwrap() {
         let gt: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(entry.unwrap().path()).unwrap())
-                .unwrap();
+            serde_json::from_str(&std::fs::read_to_string(entry.unwrap().path()).unwrap()).unwrap();
         for label in gt["labels"].as_array().unwrap() {
             let body = gt["bodies"]
                 .as_array()
@@ -990,7 +1081,10 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
     let all = serde_json::to_value(DefaultSettings::<f64>::default()).unwrap();
     let settings = d["settings"].as_object().unwrap();
     for key in all.as_object().unwrap().keys() {
-        assert!(settings.contains_key(key), "the dump lacks the setting `{key}`");
+        assert!(
+            settings.contains_key(key),
+            "the dump lacks the setting `{key}`"
+        );
     }
     let mut s = d["settings"].clone();
     s.as_object_mut().unwrap().retain(|_, v| !v.is_null());
@@ -1018,7 +1112,11 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
         )
     };
     let floats = |v: &serde_json::Value| -> Vec<f64> {
-        v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
     };
     let cones: Vec<SupportedConeT<f64>> = d["cones"]
         .as_array()
@@ -1038,7 +1136,10 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
     solver.solve();
     // The same settings: the same iterations, and the same answer to far below the gap
     // tolerance (the run's solver was warm from the step before).
-    assert_eq!(solver.solution.iterations, d["iterations"].as_u64().unwrap() as u32);
+    assert_eq!(
+        solver.solution.iterations,
+        d["iterations"].as_u64().unwrap() as u32
+    );
     for (u, v) in solver.solution.x.iter().zip(floats(&d["solution"])) {
         assert!((u - v).abs() < 1e-8, "{u} vs {v}");
     }
@@ -1053,7 +1154,11 @@ fn plot_of_a_missing_folder_exits_2_as_bad_input() {
 
 #[test]
 fn very_long_numbers_are_printed_short_in_messages() {
-    let e = refused("scenarios/single_line.toml", &["duration_s=-1e300"], "duration_s");
+    let e = refused(
+        "scenarios/single_line.toml",
+        &["duration_s=-1e300"],
+        "duration_s",
+    );
     assert!(e.stderr.contains("-1e300"), "{}", e.stderr);
     assert!(!e.stderr.contains("00000000000000000000"), "{}", e.stderr);
 }
