@@ -194,16 +194,17 @@ fn an_interrupted_run_leaves_a_readable_partial_summary_and_trajectory() {
     assert_eq!(s["complete"], false);
     let csv = std::fs::read_to_string(tmp.path().join("trajectory.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 10 * 2);
-    assert!(!tmp.path().join("trajectory.csv.partial").exists());
+    let leftovers: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with(shoal::output::TEMP_PREFIX))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
 
 #[test]
 fn a_dumped_qp_resolves_to_the_same_solution_from_its_json_alone() {
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{
-        DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-        SupportedConeT, ZeroConeT,
-    };
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
     let tmp = tempfile::tempdir().unwrap();
     run_to(
         tmp.path(),
@@ -226,6 +227,66 @@ fn a_dumped_qp_resolves_to_the_same_solution_from_its_json_alone() {
         "expected VO rows: {}",
         d["n_vo"]
     );
+    let (p, q, a, b, cones) = qp_problem(&d);
+    let floats = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .unwrap();
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
+    solver.solve();
+    assert!(matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ));
+    let x_dump = floats(&d["solution"]);
+    let x = &solver.solution.x;
+    assert_eq!(x.len(), x_dump.len());
+    // Same optimum (the dump was solved with a looser gap tolerance).
+    let obj = |x: &[f64]| {
+        let mut px = vec![0.0; x.len()];
+        for c in 0..p.n {
+            for k in p.colptr[c]..p.colptr[c + 1] {
+                let r = p.rowval[k];
+                px[r] += p.nzval[k] * x[c];
+                if r != c {
+                    px[c] += p.nzval[k] * x[r];
+                }
+            }
+        }
+        0.5 * x.iter().zip(&px).map(|(a, b)| a * b).sum::<f64>()
+            + q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+    };
+    let (f_dump, f_new) = (obj(&x_dump), obj(x));
+    assert!(
+        (f_dump - f_new).abs() <= 1e-4 * (1.0 + f_new.abs()),
+        "{f_dump} vs {f_new}"
+    );
+    for (u, v) in x.iter().zip(&x_dump) {
+        assert!((u - v).abs() < 1e-3, "{u} vs {v}");
+    }
+}
+
+/// A QP dump's problem (`qp_<robot>_<step>.json`) as clarabel takes it: P (upper triangle), q,
+/// A, b and the cones.
+pub(crate) type QpParts = (
+    clarabel::algebra::CscMatrix<f64>,
+    Vec<f64>,
+    clarabel::algebra::CscMatrix<f64>,
+    Vec<f64>,
+    Vec<clarabel::solver::SupportedConeT<f64>>,
+);
+
+/// Read the problem of a QP dump.
+pub(crate) fn qp_problem(d: &serde_json::Value) -> QpParts {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{NonnegativeConeT, SupportedConeT, ZeroConeT};
     let csc = |m: &serde_json::Value| {
         let v = |k: &str| m[k].as_array().unwrap().clone();
         CscMatrix::new(
@@ -271,40 +332,5 @@ fn a_dumped_qp_resolves_to_the_same_solution_from_its_json_alone() {
             }
         })
         .collect();
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .unwrap();
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
-    solver.solve();
-    assert!(matches!(
-        solver.solution.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ));
-    let x_dump = floats(&d["solution"]);
-    let x = &solver.solution.x;
-    assert_eq!(x.len(), x_dump.len());
-    // Same optimum (the dump was solved with a looser gap tolerance).
-    let obj = |x: &[f64]| {
-        let mut px = vec![0.0; x.len()];
-        for c in 0..p.n {
-            for k in p.colptr[c]..p.colptr[c + 1] {
-                let r = p.rowval[k];
-                px[r] += p.nzval[k] * x[c];
-                if r != c {
-                    px[c] += p.nzval[k] * x[r];
-                }
-            }
-        }
-        0.5 * x.iter().zip(&px).map(|(a, b)| a * b).sum::<f64>()
-            + q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
-    };
-    let (f_dump, f_new) = (obj(&x_dump), obj(x));
-    assert!(
-        (f_dump - f_new).abs() <= 1e-4 * (1.0 + f_new.abs()),
-        "{f_dump} vs {f_new}"
-    );
-    for (u, v) in x.iter().zip(&x_dump) {
-        assert!((u - v).abs() < 1e-3, "{u} vs {v}");
-    }
+    (p, q, a, b, cones)
 }

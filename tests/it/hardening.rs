@@ -849,6 +849,8 @@ fn check_jobs_beyond_a_thread_per_job_are_refused() {
     let e = capped(&["check", f.to_str().unwrap(), "--jobs", "100000"]);
     e.assert_no_crash("jobs");
     assert_eq!(e.code, Some(2), "{}", e.stderr);
+    // Refused as an argument, before any thread is started.
+    assert!(e.stderr.contains("1..=256"), "{}", e.stderr);
 }
 
 // --- Interop --------------------------------------------------------------------------------
@@ -1055,10 +1057,7 @@ fn frame_ground_truth_reprojects_centre_px_and_the_dataset_holds_its_scenario() 
 
 #[test]
 fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{
-        DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT,
-    };
+    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver};
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let e = run(
@@ -1089,28 +1088,7 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
     let mut s = d["settings"].clone();
     s.as_object_mut().unwrap().retain(|_, v| !v.is_null());
     let settings: DefaultSettings<f64> = serde_json::from_value(s).unwrap();
-    let csc = |m: &serde_json::Value| {
-        let u = |k: &str| -> Vec<usize> {
-            m[k].as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_u64().unwrap() as usize)
-                .collect()
-        };
-        let nz = m["nzval"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_f64().unwrap())
-            .collect();
-        CscMatrix::new(
-            m["nrows"].as_u64().unwrap() as usize,
-            m["ncols"].as_u64().unwrap() as usize,
-            u("colptr"),
-            u("rowval"),
-            nz,
-        )
-    };
+    let (p, q, a, b, cones) = crate::cli::qp_problem(&d);
     let floats = |v: &serde_json::Value| -> Vec<f64> {
         v.as_array()
             .unwrap()
@@ -1118,20 +1096,6 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
             .map(|x| x.as_f64().unwrap())
             .collect()
     };
-    let cones: Vec<SupportedConeT<f64>> = d["cones"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| {
-            let dim = c["dim"].as_u64().unwrap() as usize;
-            match c["kind"].as_str().unwrap() {
-                "zero" => ZeroConeT(dim),
-                _ => NonnegativeConeT(dim),
-            }
-        })
-        .collect();
-    let (p, a) = (csc(&d["p"]), csc(&d["a"]));
-    let (q, b) = (floats(&d["q"]), floats(&d["b"]));
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
     solver.solve();
     // The same settings: the same iterations, and the same answer to far below the gap
