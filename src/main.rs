@@ -528,7 +528,7 @@ fn run(
                 indicatif::ProgressBar::finish_and_clear(&b);
             }
             let bar = progress_bar(quiet, model.control_steps(), name);
-            let options = run_options(bar.as_ref(), &interrupt, outputs);
+            let options = run_options(bar.as_ref(), interrupt, outputs);
             bars.extend(bar);
             options
         })

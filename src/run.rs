@@ -111,7 +111,7 @@ impl Observer for TrajectoryWriter {
             return Ok(Flow::Continue);
         };
         let k = sim.control_steps_done() - 1;
-        if k % self.every != 0 {
+        if !k.is_multiple_of(self.every) {
             return Ok(Flow::Continue);
         }
         let model = sim.model();

@@ -28,7 +28,7 @@ impl CdrWriter {
     }
     /// Pad so the next write is aligned to `n` bytes from the end of the header.
     fn align(&mut self, n: usize) {
-        while (self.buf.len() - 4) % n != 0 {
+        while !(self.buf.len() - 4).is_multiple_of(n) {
             self.buf.push(0);
         }
     }

@@ -277,7 +277,7 @@ fn camera_stage(model: &Model, cam: &mut Camera<'_>, d: &mut Data) -> Result<(),
     }
     let index = d.clock.frame;
     d.clock.frame += 1;
-    let keep = cam.film_every.is_some_and(|k| index % k == 0);
+    let keep = cam.film_every.is_some_and(|k| index.is_multiple_of(k));
     let tracking = d.sensing.camera_mut().is_some();
     if !tracking && !keep {
         // Filming only: draw just the frames that are kept.

@@ -381,7 +381,7 @@ fn sigint_sigterm_and_sighup_end_a_run_interrupted_with_whole_rows() {
         assert_eq!(s["status"], "interrupted", "{signal}");
         let rows = shoal::output::read_trajectory(&out.join("trajectory.csv")).unwrap();
         assert!(
-            !rows.is_empty() && rows.len() % 2 == 0,
+            !rows.is_empty() && rows.len().is_multiple_of(2),
             "{signal}: whole steps of 2 bodies"
         );
         assert!(

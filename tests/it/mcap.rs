@@ -16,7 +16,7 @@ impl<'a> Cdr<'a> {
         Self { b, at: 4 }
     }
     fn align(&mut self, n: usize) {
-        while (self.at - 4) % n != 0 {
+        while !(self.at - 4).is_multiple_of(n) {
             self.at += 1;
         }
     }
