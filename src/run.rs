@@ -371,7 +371,32 @@ pub fn run_model_in(
     if let Some(p) = progress.as_mut() {
         observers.push(p);
     }
-    let (mut summary, _, finished) = drive(&mut sim, &mut observers, options.interrupt.as_deref());
+    let interrupt = options.interrupt.as_deref();
+    // A panic mid-run is a bug in shoal; the run still ends `failed`, its files whole.
+    let driven = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        drive(&mut sim, &mut observers, interrupt)
+    }));
+    drop(observers);
+    let (mut summary, finished) = match driven {
+        Ok((summary, _, finished)) => (summary, finished),
+        Err(panic) => {
+            let message = panic
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            let mut summary = sim.summary();
+            summary.status = RunStatus::Failed;
+            summary.complete = false;
+            summary.stop_reason = Some(format!(
+                "internal error (a bug in shoal, please report it): {message}"
+            ));
+            let finished = trajectory
+                .finish(&sim, &summary)
+                .and(tracker.finish(&sim, &summary));
+            (summary, finished)
+        }
+    };
     summary.frames_written = frames.as_ref().map(|f| f.dataset.frames());
     tracing::info!(
         scenario = %model.name(),
