@@ -1,5 +1,6 @@
 //! `shoal run`: a scenario run into its output folder — `scenario.toml` (resolved),
-//! `trajectory.csv` and `tracker.csv` (streamed), camera frames (`frames/`), QP dumps and
+//! `trajectory.csv`, `estimates.csv` (what the controllers saw, `noisy` and `camera` runs) and
+//! `tracker.csv` (streamed), camera frames (`frames/`), QP dumps and
 //! `summary.json` (written at the start marked `running`, and again at the end). However the
 //! run ends — finished, interrupted, or failed — the folder is left readable.
 
@@ -13,8 +14,9 @@ use crate::driver::{drive, Flow, Observer, Progress};
 use crate::frames::{label_bodies, FrameDataset};
 use crate::model::Model;
 use crate::output::{
-    self, safe_file_name, CsvStream, FolderKind, FolderPolicy, OutputError, RowKind, RunFolder,
-    TrackerRow, TrackerStatus, TrajectoryRow, TRACKER_HEADER, TRAJECTORY_HEADER,
+    self, safe_file_name, CsvStream, EstimateRow, FolderKind, FolderPolicy, OutputError, RowKind,
+    RunFolder, TrackerRow, TrackerStatus, TrajectoryRow, ESTIMATES_HEADER, TRACKER_HEADER,
+    TRAJECTORY_HEADER,
 };
 use crate::scenario::{ScenarioError, SensingMode};
 use crate::sensing::{ObservationStatus, RejectReason};
@@ -139,6 +141,62 @@ impl Observer for TrajectoryWriter {
                 reference_m: None,
                 command_n: None,
                 current_mps: r.obstacle_currents_mps.get(j).copied().unwrap_or_default(),
+            })?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn finish(&mut self, _sim: &Simulation, _summary: &Summary) -> Result<(), OutputError> {
+        self.csv.take().map(CsvStream::finish).transpose().map(drop)
+    }
+}
+
+/// Writes `estimates.csv` (`noisy` and `camera` runs): what the controllers acted on, beside
+/// the truth, every `every`-th control step (the trajectory's rows).
+struct EstimateWriter {
+    csv: Option<CsvStream>,
+    every: u64,
+}
+
+impl Observer for EstimateWriter {
+    fn step(&mut self, sim: &Simulation) -> Result<Flow, OutputError> {
+        let (Some(csv), Some(r)) = (self.csv.as_mut(), sim.last_step()) else {
+            return Ok(Flow::Continue);
+        };
+        let k = sim.control_steps_done() - 1;
+        if !k.is_multiple_of(self.every) {
+            return Ok(Flow::Continue);
+        }
+        let model = sim.model();
+        let e = &r.estimates;
+        let robots = r.robots.iter().zip(&e.robots).zip(model.robots());
+        for (k, ((s, est), robot)) in robots.enumerate() {
+            csv.row(&EstimateRow {
+                t_s: r.t_s,
+                id: robot.id.clone(),
+                kind: RowKind::Robot,
+                est_position_m: est.position_m,
+                est_velocity_mps: est.velocity_mps,
+                est_yaw_rad: Some(est.yaw_rad),
+                position_m: s.position_m,
+                velocity_mps: s.velocity_mps,
+                yaw_rad: s.yaw_rad,
+                variance: e.robot_variances.get(k).copied(),
+            })?;
+        }
+        let obstacles = r.obstacles.iter().zip(&e.obstacles).zip(model.obstacles());
+        for (k, ((s, est), obstacle)) in obstacles.enumerate() {
+            csv.row(&EstimateRow {
+                t_s: r.t_s,
+                id: obstacle.id.clone(),
+                kind: RowKind::Obstacle,
+                est_position_m: est.position_m,
+                est_velocity_mps: est.velocity_mps,
+                est_yaw_rad: None,
+                position_m: s.position_m,
+                velocity_mps: s.velocity_mps,
+                yaw_rad: s.yaw_rad,
+                variance: e.obstacle_variances.get(k).copied(),
             })?;
         }
         Ok(Flow::Continue)
@@ -357,6 +415,16 @@ pub fn run_model_in(
         },
         every: u64::from(outputs.trajectory_every),
     };
+    let mut estimates = EstimateWriter {
+        csv: match (outputs.trajectory, model.sensing_mode()) {
+            (true, SensingMode::Noisy | SensingMode::Camera) => Some(CsvStream::create(
+                &out_dir.join("estimates.csv"),
+                ESTIMATES_HEADER,
+            )?),
+            _ => None,
+        },
+        every: u64::from(outputs.trajectory_every),
+    };
     let mut dumper = QpDumper {
         dir: out_dir.to_path_buf(),
         requests,
@@ -368,6 +436,7 @@ pub fn run_model_in(
     }
     observers.push(&mut dumper);
     observers.push(&mut trajectory);
+    observers.push(&mut estimates);
     if let Some(p) = progress.as_mut() {
         observers.push(p);
     }
@@ -393,6 +462,7 @@ pub fn run_model_in(
             ));
             let finished = trajectory
                 .finish(&sim, &summary)
+                .and(estimates.finish(&sim, &summary))
                 .and(tracker.finish(&sim, &summary));
             (summary, finished)
         }

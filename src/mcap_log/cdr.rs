@@ -5,7 +5,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::WORLD_FRAME;
-use crate::output::TrajectoryRow;
+use crate::output::{EstimateRow, TrajectoryRow};
 
 /// A little-endian plain-CDR buffer, starting with the encapsulation header.
 #[derive(Debug, Clone)]
@@ -114,6 +114,46 @@ pub fn odometry_cdr(r: &TrajectoryRow, yaw_rate_radps: f64) -> Vec<u8> {
     c.vec3(&v_body);
     c.vec3(&Vector3::new(0.0, 0.0, yaw_rate_radps));
     c.f64_array(&[0.0; 36]);
+    c.finish()
+}
+
+/// `nav_msgs/Odometry` of what the controllers saw of a body (`row.id` its ROS 2 name): pose
+/// and twist both in `world` (`child_frame_id` is `world`: the estimate's velocity is a world
+/// velocity), with the filter's covariance where there is one (`camera` mode): pose x, y, z
+/// variances on the diagonal, the plan velocity's 2 × 2 covariance from the speed and course
+/// variances by the Jacobian of (v cos θ, v sin θ). Unknown entries are 0, as ROS has it.
+pub fn estimate_odometry_cdr(row: &EstimateRow) -> Vec<u8> {
+    let yaw = row.est_yaw_rad.unwrap_or(0.0);
+    let mut pose_cov = [0.0; 36];
+    let mut twist_cov = [0.0; 36];
+    if let Some(v) = row.variance {
+        pose_cov[0] = v.x_m2;
+        pose_cov[7] = v.y_m2;
+        pose_cov[14] = v.z_m2.unwrap_or(0.0);
+        let speed = row.est_velocity_mps.xy().norm();
+        let (s, c) = if speed > 0.0 {
+            (
+                row.est_velocity_mps.y / speed,
+                row.est_velocity_mps.x / speed,
+            )
+        } else {
+            (0.0, 1.0)
+        };
+        let vv = speed * speed * v.course_rad2;
+        twist_cov[0] = c * c * v.speed_m2ps2 + s * s * vv;
+        twist_cov[7] = s * s * v.speed_m2ps2 + c * c * vv;
+        twist_cov[1] = c * s * (v.speed_m2ps2 - vv);
+        twist_cov[6] = twist_cov[1];
+    }
+    let mut c = CdrWriter::new();
+    c.header(row.t_ns(), WORLD_FRAME);
+    c.string(WORLD_FRAME);
+    c.vec3(&row.est_position_m);
+    c.quat(&yaw_quat(yaw));
+    c.f64_array(&pose_cov);
+    c.vec3(&row.est_velocity_mps);
+    c.vec3(&Vector3::zeros());
+    c.f64_array(&twist_cov);
     c.finish()
 }
 

@@ -15,6 +15,7 @@
 //! | `/camera/image/compressed` | `sensor_msgs/msg/CompressedImage` | frame (if `frames/`) |
 //! | `/camera/camera_info` | `sensor_msgs/msg/CameraInfo` | frame (if `frames/`) |
 //! | `/<body>/camera_fix` | `geometry_msgs/msg/PointStamped` | accepted fix (if `tracker.csv`) |
+//! | `/<body>/estimate` | `nav_msgs/msg/Odometry` | what the controllers saw (if `estimates.csv`) |
 //!
 //! `<robot>`, `<obstacle>` and `<body>` are the bodies' ROS 2 names ([`ros_names`]): the id
 //! in lower case with every other character than `a-z`, `0-9` made `_` (`robot-1` →
@@ -34,8 +35,8 @@ mod cdr;
 mod schemas;
 
 pub use cdr::{
-    clock_cdr, odometry_cdr, point_stamped_cdr, pose_stamped_cdr, tf_cdr, wrench_stamped_cdr,
-    CdrWriter,
+    clock_cdr, estimate_odometry_cdr, odometry_cdr, point_stamped_cdr, pose_stamped_cdr, tf_cdr,
+    wrench_stamped_cdr, CdrWriter,
 };
 pub use schemas::{
     camera_info_schema, clock_schema, compressed_image_schema, odometry_schema,
@@ -45,7 +46,9 @@ pub use schemas::{
 use nalgebra::Vector3;
 
 use crate::frames::FrameGroundTruth;
-use crate::output::{read_tracker, read_trajectory, OutputError, RowKind, TrajectoryRow};
+use crate::output::{
+    read_estimates, read_tracker, read_trajectory, OutputError, RowKind, TrajectoryRow,
+};
 
 /// Why `run.mcap` could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -271,16 +274,27 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
     } else {
         Vec::new()
     };
+    let estimates_csv = dir.join("estimates.csv");
+    let mut estimates = if estimates_csv.is_file() {
+        read_estimates(&estimates_csv)?
+    } else {
+        Vec::new()
+    };
     // Every body under its ROS 2 name, in topics and frame ids alike.
     let names = ros_names(
         rows.iter()
             .map(|r| r.id.as_str())
-            .chain(fixes.iter().map(|f| f.id.as_str())),
+            .chain(fixes.iter().map(|f| f.id.as_str()))
+            .chain(estimates.iter().map(|e| e.id.as_str())),
     );
     let ros = |id: &str| names.get(id).cloned().unwrap_or_else(|| id.to_string());
     for r in &mut rows {
         r.id = ros(&r.id);
     }
+    for e in &mut estimates {
+        e.id = ros(&e.id);
+    }
+    let mut estimates = estimates.into_iter().peekable();
     let fixes: Vec<CameraFix> = fixes
         .into_iter()
         .map(|f| CameraFix {
@@ -325,6 +339,10 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf, McapError> {
             let topic = format!("/{}/camera_fix", f.id);
             let data = point_stamped_cdr(f.t_ns, &f.fix_m);
             log.write(&topic, point_stamped_schema, f.t_ns, &data)?;
+        }
+        while let Some(e) = estimates.next_if(|e| e.t_ns() <= t_ns) {
+            let topic = format!("/{}/estimate", e.id);
+            log.write(&topic, odometry_schema, t_ns, &estimate_odometry_cdr(&e))?;
         }
         log.write("/clock", clock_schema, t_ns, &clock_cdr(t_ns))?;
         log.write("/tf", tf_schema, t_ns, &tf_cdr(&step))?;

@@ -65,6 +65,7 @@ impl FolderKind {
                         | "scenario.toml"
                         | "trajectory.csv"
                         | "tracker.csv"
+                        | "estimates.csv"
                         | "run.gif"
                         | "report.html"
                         | "run.mcap"

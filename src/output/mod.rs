@@ -8,6 +8,7 @@
 //! `trajectory.csv` ([`TrajectoryRow`]) and `tracker.csv` ([`TrackerRow`]) here, `summary.json`
 //! in [`crate::summary`], the frame dataset's JSON in [`crate::frames`].
 
+mod estimates;
 pub mod folder;
 mod tracker;
 mod trajectory;
@@ -16,6 +17,7 @@ pub use folder::{
     join_inside, safe_file_name, FolderKind, FolderPolicy, RunFolder, LOCK_FILE, TEMP_PREFIX,
 };
 
+pub use estimates::{read_estimates, EstimateRow, ESTIMATES_HEADER};
 pub use tracker::{read_tracker, TrackerRow, TrackerStatus, TRACKER_HEADER};
 pub use trajectory::{read_trajectory, RowKind, TrajectoryRow, TRAJECTORY_HEADER};
 

@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 
 use super::{read_text, PlotError};
 use crate::model::Model;
-use crate::output::{read_trajectory, RowKind};
+use crate::output::{read_estimates, read_trajectory, EstimateRow, RowKind};
 use crate::summary::Summary;
 
 /// Largest magnitude of a number the figures draw: what any run writes stays far below (the
@@ -90,10 +90,13 @@ pub struct RunData {
     pub summary: Summary,
     /// Robots first (scenario order), then obstacles.
     pub tracks: Vec<Track>,
+    /// `estimates.csv` (`noisy` and `camera` runs; empty otherwise).
+    pub estimates: Vec<EstimateRow>,
 }
 
 impl RunData {
-    /// Read `scenario.toml`, `summary.json` and `trajectory.csv` of `dir`.
+    /// Read `scenario.toml`, `summary.json`, `trajectory.csv` and (if there) `estimates.csv`
+    /// of `dir`.
     pub fn load(dir: &Path) -> Result<Self, PlotError> {
         let scenario_path = dir.join("scenario.toml");
         let model = Model::load_with(&scenario_path, &[]).map_err(|e| PlotError::Scenario {
@@ -174,11 +177,43 @@ impl RunData {
                 });
             }
         }
+        let csv = dir.join("estimates.csv");
+        let estimates = if csv.exists() {
+            let rows = read_estimates(&csv).map_err(|e| PlotError::Parse {
+                path: csv.clone(),
+                message: e.to_string(),
+            })?;
+            for (k, row) in rows.iter().enumerate() {
+                let numbers = row
+                    .est_position_m
+                    .iter()
+                    .chain(row.est_velocity_mps.iter())
+                    .chain(row.position_m.iter())
+                    .chain(row.velocity_mps.iter())
+                    .copied()
+                    .chain(row.est_yaw_rad);
+                if let Some(bad) = numbers.into_iter().find(|v| !plottable(*v)) {
+                    return Err(PlotError::Parse {
+                        path: csv.clone(),
+                        message: format!(
+                            "row {} (body `{}`): {bad:e} is not a value a run writes (finite, \
+                             within ±{PLOTTABLE:e})",
+                            k + 1,
+                            row.id
+                        ),
+                    });
+                }
+            }
+            rows
+        } else {
+            Vec::new()
+        };
         Ok(Self {
             dir: dir.to_path_buf(),
             model,
             summary,
             tracks,
+            estimates,
         })
     }
 

@@ -250,6 +250,9 @@ fn plot_single(data: &RunData) -> Result<(Vec<PathBuf>, Vec<Written>), PlotError
     {
         written.push(render(&figures::Tracking { data }, &plots)?);
     }
+    if !data.estimates.is_empty() {
+        written.push(render(&figures::EstimateErrors { data }, &plots)?);
+    }
     written.push(render(&figures::CurrentArrows::new(data), &plots)?);
     let files = written
         .iter()

@@ -22,8 +22,8 @@ use rand_distr::StandardNormal;
 use super::estimator::{wrap_angle, DepthFilter, FilterParams, TrackFilter, UpdateOutcome};
 use super::vision::{Appearance, DetectionStatus, RejectReason, Target, Tracker};
 use super::{
-    robot_estimate, BodyEstimate, BodyObservation, Estimates, FrameReport, ObservationStatus,
-    RobotEstimate,
+    robot_estimate, BodyEstimate, BodyObservation, EstimateVariance, Estimates, FrameReport,
+    ObservationStatus, RobotEstimate,
 };
 use crate::model::{CameraModel, Model};
 use crate::scenario::FilterConfig;
@@ -380,6 +380,8 @@ impl CameraSensing {
             }
             let xy = track.filter.position_at(t_s);
             let v = track.filter.velocity_mps();
+            out.robot_variances
+                .push(variance(&track.filter, t_s, Some(depth.z_variance_at(t_s))));
             out.robots.push(RobotEstimate {
                 position_m: Vector3::new(xy.x, xy.y, depth.z_at(t_s)),
                 velocity_mps: Vector3::new(v.x, v.y, depth.vz_mps()),
@@ -402,6 +404,8 @@ impl CameraSensing {
             c.obstacle_z[j] = (s.position_m.z, s.velocity_mps.z);
             let xy = track.filter.position_at(t_s);
             let v = track.filter.velocity_mps();
+            out.obstacle_variances
+                .push(variance(&track.filter, t_s, None));
             out.obstacles.push(BodyEstimate {
                 position_m: Vector3::new(xy.x, xy.y, s.position_m.z),
                 velocity_mps: Vector3::new(v.x, v.y, s.velocity_mps.z),
@@ -410,5 +414,17 @@ impl CameraSensing {
             });
         }
         out
+    }
+}
+
+/// The logged diagonal of `filter`'s covariance at `t_s`, with the depth variance `z_m2`.
+fn variance(filter: &TrackFilter, t_s: f64, z_m2: Option<f64>) -> EstimateVariance {
+    let d = filter.variance_at(t_s);
+    EstimateVariance {
+        x_m2: d[0],
+        y_m2: d[1],
+        speed_m2ps2: d[2],
+        course_rad2: d[3],
+        z_m2,
     }
 }

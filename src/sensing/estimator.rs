@@ -234,6 +234,11 @@ impl TrackFilter {
         p.fixed_view::<2, 2>(0, 0).into_owned()
     }
 
+    /// The diagonal of the covariance of [x, y, v, θ] predicted to `t_s`.
+    pub fn variance_at(&self, t_s: f64) -> Vector4<f64> {
+        self.predicted(t_s).1.diagonal()
+    }
+
     /// World plan velocity (v cos θ, v sin θ), m/s; zero until the velocity is known.
     pub fn velocity_mps(&self) -> Vector2<f64> {
         if !self.moving {
@@ -444,6 +449,13 @@ impl DepthFilter {
     /// Depth (world z) at `t_s`, m.
     pub fn z_at(&self, t_s: f64) -> f64 {
         self.x[0] + self.x[1] * (t_s - self.t_s).max(0.0)
+    }
+
+    /// Variance of the depth predicted to `t_s` (without the process noise since the last
+    /// reading, which the next reading adds), m².
+    pub fn z_variance_at(&self, t_s: f64) -> f64 {
+        let dt = (t_s - self.t_s).max(0.0);
+        self.p[(0, 0)] + 2.0 * dt * self.p[(0, 1)] + dt * dt * self.p[(1, 1)]
     }
 
     /// Vertical velocity, m/s.

@@ -62,6 +62,22 @@ pub struct BodyEstimate {
     pub is_robot: bool,
 }
 
+/// The diagonal of one body's camera-filter covariance at control time: the Appendix A
+/// state [x, y, v, θ] (plan position, speed, course) and, for robots, the depth filter's z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimateVariance {
+    /// Variance of the plan x, m².
+    pub x_m2: f64,
+    /// Variance of the plan y, m².
+    pub y_m2: f64,
+    /// Variance of the plan speed v, (m/s)².
+    pub speed_m2ps2: f64,
+    /// Variance of the course θ, rad².
+    pub course_rad2: f64,
+    /// Variance of the depth z (robots: the pressure-sensor filter), m².
+    pub z_m2: Option<f64>,
+}
+
 /// The estimates of every body at one control step.
 #[derive(Debug, Clone, Default)]
 pub struct Estimates {
@@ -69,6 +85,11 @@ pub struct Estimates {
     pub robots: Vec<RobotEstimate>,
     /// Obstacles, in scenario order.
     pub obstacles: Vec<BodyEstimate>,
+    /// The filters' variances of the robots, in scenario order (`camera` mode; empty in the
+    /// modes without a filter).
+    pub robot_variances: Vec<EstimateVariance>,
+    /// The filters' variances of the obstacles, in scenario order (as `robot_variances`).
+    pub obstacle_variances: Vec<EstimateVariance>,
 }
 
 /// What became of one body in one camera frame.
@@ -197,6 +218,8 @@ fn estimates_of(robots: &[BodyState], obstacles: &[BodyState], radii_m: &[f64]) 
                 is_robot: false,
             })
             .collect(),
+        robot_variances: Vec::new(),
+        obstacle_variances: Vec::new(),
     }
 }
 

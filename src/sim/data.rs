@@ -96,6 +96,8 @@ pub struct StepRecord {
     pub obstacle_currents_mps: Vec<Vector3<f64>>,
     /// Each robot's control status.
     pub statuses: Vec<ControlStatus>,
+    /// The estimates the controllers acted on at `t_s`.
+    pub estimates: Estimates,
 }
 
 /// One camera frame of a step: when, through which camera, the bodies' true states, what the

@@ -121,6 +121,7 @@ pub(super) fn control_step(
             .map(|s| d.currents.sample(&s.position_m, now_s, None))
             .collect(),
         statuses,
+        estimates: d.estimates.clone(),
         robots,
         obstacles,
     };

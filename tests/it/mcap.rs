@@ -345,3 +345,82 @@ fn a_folder_without_a_trajectory_is_an_error_not_a_file() {
     assert!(shoal::mcap_log::write_mcap(tmp.path()).is_err());
     assert!(!tmp.path().join("run.mcap").exists());
 }
+
+/// Issue 16: in `camera` mode nothing said what the controllers acted on. `estimates.csv` holds
+/// every body's estimate beside its truth with the filter's variances, and `run.mcap` carries
+/// it as `/<body>/estimate` with that covariance.
+#[test]
+fn camera_run_logs_what_the_controllers_saw_with_the_filters_covariance_in_csv_and_mcap() {
+    let model = shoal::Model::load(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pool_formation.toml"),
+        &[("duration_s", "2")],
+    )
+    .unwrap();
+    assert_eq!(model.sensing_mode(), shoal::scenario::SensingMode::Camera);
+    let tmp = tempfile::tempdir().unwrap();
+    let summary = shoal::run_model(&model, tmp.path(), shoal::run::RunOptions::default()).unwrap();
+    assert!(summary.complete);
+    let est = shoal::output::read_estimates(&tmp.path().join("estimates.csv")).unwrap();
+    let traj = shoal::output::read_trajectory(&tmp.path().join("trajectory.csv")).unwrap();
+    assert_eq!(est.len(), traj.len());
+    let mut differs = 0;
+    for (e, t) in est.iter().zip(&traj) {
+        assert_eq!((e.t_s, &e.id, e.kind), (t.t_s, &t.id, t.kind));
+        assert_eq!(e.position_m, t.position_m, "the truth beside the estimate");
+        let v = e.variance.expect("camera mode logs the filter's variances");
+        assert!(v.x_m2 > 0.0 && v.y_m2 > 0.0 && v.speed_m2ps2 > 0.0 && v.course_rad2 > 0.0);
+        let robot = e.kind == shoal::output::RowKind::Robot;
+        assert_eq!(v.z_m2.is_some(), robot, "depth filter: robots only");
+        assert_eq!(e.est_yaw_rad.is_some(), robot);
+        assert!(e.plan_error_m() < 0.05, "{}: {} m", e.id, e.plan_error_m());
+        if e.plan_error_m() > 1e-4 {
+            differs += 1;
+        }
+    }
+    assert!(differs > est.len() / 2, "estimates are not the truth");
+
+    shoal::mcap_log::write_mcap(tmp.path()).unwrap();
+    let bytes = std::fs::read(tmp.path().join("run.mcap")).unwrap();
+    let ros = |id: &str| shoal::mcap_log::ros_names([id]).remove(id).unwrap();
+    let mut seen = 0;
+    for m in ::mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let Some(body) = m
+            .channel
+            .topic
+            .strip_prefix('/')
+            .and_then(|t| t.strip_suffix("/estimate"))
+        else {
+            continue;
+        };
+        assert_eq!(
+            m.channel.schema.as_ref().unwrap().name,
+            "nav_msgs/msg/Odometry"
+        );
+        let e = est
+            .iter()
+            .find(|e| ros(&e.id) == body && e.t_ns() == m.log_time)
+            .expect("one estimate row per message");
+        let mut c = Cdr::new(&m.data);
+        assert_eq!(c.stamp_ns(), e.t_ns());
+        assert_eq!(c.string(), "world");
+        assert_eq!(c.string(), "world");
+        let p = c.f64s::<3>();
+        let _q = c.f64s::<4>();
+        let pose_cov = c.f64s::<36>();
+        let v = c.f64s::<3>();
+        let _w = c.f64s::<3>();
+        let twist_cov = c.f64s::<36>();
+        c.done();
+        for a in 0..3 {
+            close(p[a], e.est_position_m[a], "estimated position");
+            close(v[a], e.est_velocity_mps[a], "estimated velocity");
+        }
+        let var = e.variance.unwrap();
+        approx::assert_relative_eq!(pose_cov[0], var.x_m2, max_relative = 1e-5);
+        approx::assert_relative_eq!(pose_cov[7], var.y_m2, max_relative = 1e-5);
+        assert!(twist_cov[0] >= 0.0 && twist_cov[7] >= 0.0);
+        seen += 1;
+    }
+    assert_eq!(seen, est.len());
+}

@@ -601,3 +601,39 @@ fn truth_mode_passes_truth_through() {
         );
     }
 }
+
+/// Issue 16: `noisy` runs log what the controllers acted on (no filter, so no variances);
+/// `truth` runs, where the estimate is the truth, write no `estimates.csv`.
+#[test]
+fn noisy_run_logs_its_estimates_and_a_truth_run_writes_none() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pool_formation.toml");
+    let noisy = Model::load(&path, &[("duration_s", "2"), ("sensing.mode", "noisy")]).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    shoal::run_model(&noisy, tmp.path(), shoal::run::RunOptions::default()).unwrap();
+    let est = shoal::output::read_estimates(&tmp.path().join("estimates.csv")).unwrap();
+    let robots = est
+        .iter()
+        .filter(|e| e.kind == shoal::output::RowKind::Robot)
+        .collect::<Vec<_>>();
+    assert_eq!(robots.len() as u64, 2 * noisy.control_steps());
+    assert!(est.iter().all(|e| e.variance.is_none()));
+    let sigma = noisy.sensing().noise.position_sigma_m;
+    let rms = (robots
+        .iter()
+        .skip(robots.len() / 2)
+        .map(|e| (e.est_position_m - e.position_m).norm_squared())
+        .sum::<f64>()
+        / (robots.len() - robots.len() / 2) as f64)
+        .sqrt();
+    // Noise of σ per axis and a latency: the error is of the order of the noise, not zero.
+    assert!(
+        rms > 0.3 * sigma && rms < 10.0 * sigma,
+        "rms {rms} m, σ {sigma} m"
+    );
+
+    let truth = Model::load(&path, &[("duration_s", "1"), ("sensing.mode", "truth")]).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    shoal::run_model(&truth, tmp.path(), shoal::run::RunOptions::default()).unwrap();
+    assert!(!tmp.path().join("estimates.csv").exists());
+}

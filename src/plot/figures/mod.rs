@@ -1,6 +1,6 @@
 //! The figures (SPEC §8; the paper's Fig 7, 10b, 11–20), one file per family: the plan view
 //! (`plan`), pair distances (`distances`), control inputs and increments (`inputs`), tracking
-//! errors (`tracking`), the current field (`currents`) and the variant overlays (`variants`).
+//! errors (`tracking`), the estimate errors (`estimates`), the current field (`currents`) and the variant overlays (`variants`).
 //! This module holds what they share: the palette, the plan-view helpers (extent, chart, shapes,
 //! legend); `panels` the stacked time-series panels.
 
@@ -49,6 +49,7 @@ macro_rules! figure {
 
 mod currents;
 mod distances;
+mod estimates;
 mod inputs;
 mod panels;
 mod plan;
@@ -57,6 +58,7 @@ mod variants;
 
 pub(crate) use currents::CurrentArrows;
 pub(crate) use distances::Distances;
+pub(crate) use estimates::EstimateErrors;
 pub(crate) use inputs::{Increments, Inputs};
 pub(crate) use plan::TopDown;
 pub(crate) use tracking::Tracking;
