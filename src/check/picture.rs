@@ -1,7 +1,7 @@
 //! A top-down picture of one moment of a run (the repro of a failing check): the pool outline,
 //! every body at that time with its avoidance radius (ring) and collider (disc), the trails so
-//! far, and the pair in violation in red. No text is drawn (no fonts needed); a 1 m scale bar
-//! sits in the lower left corner.
+//! far, and the pair in violation in red; a title with the scenario, the seed, the pair and the
+//! time, every body's id beside it, and a labelled 1 m scale bar in the lower left corner.
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -18,6 +18,8 @@ use crate::sim::{SimError, Simulation};
 const MAX_SIDE_PX: f64 = 900.0;
 /// Blank border around the drawn area, px.
 const BORDER_PX: f64 = 24.0;
+/// Height of the title band above the picture, px.
+const TITLE_PX: f64 = 34.0;
 /// Margin around the bodies in open water, m.
 const OPEN_MARGIN_M: f64 = 0.5;
 
@@ -62,6 +64,7 @@ pub struct Highlight {
 
 /// One body's trail (control-step samples up to the moment) and its position at the moment.
 struct Body {
+    id: String,
     trail_m: Vec<Vector3<f64>>,
     now_m: Vector3<f64>,
     avoidance_radius_m: f64,
@@ -81,7 +84,17 @@ pub fn draw_moment(
 ) -> Result<(), PictureError> {
     let t_s = t_s.unwrap_or(model.duration_s());
     let bodies = replay(model, t_s, highlight, interrupt)?;
-    draw(model, &bodies, path).map_err(|message| PictureError::Draw {
+    let what = match highlight {
+        Some(Highlight { a, b: Some(b), .. }) => format!("{a} – {b}"),
+        Some(Highlight { a, b: None, .. }) => a.clone(),
+        None => "the end of the run".to_string(),
+    };
+    let title = format!(
+        "{} (seed {}): {what} at t = {t_s:.2} s",
+        model.name(),
+        model.seed()
+    );
+    draw(model, &bodies, &title, path).map_err(|message| PictureError::Draw {
         path: path.display().to_string(),
         message,
     })
@@ -176,6 +189,7 @@ fn replay(
             (o.avoidance_radius_m, o.geometry.radius_m(), OBSTACLE_COLOUR)
         };
         bodies.push(Body {
+            id: id.clone(),
             trail_m: trail,
             now_m: now,
             avoidance_radius_m,
@@ -212,12 +226,13 @@ fn extent(model: &Model, bodies: &[Body]) -> (f64, f64, f64, f64) {
     )
 }
 
-fn draw(model: &Model, bodies: &[Body], path: &Path) -> Result<(), String> {
+fn draw(model: &Model, bodies: &[Body], title: &str, path: &Path) -> Result<(), String> {
+    crate::plot::ensure_font().map_err(|e| e.to_string())?;
     let (x0, y0, x1, y1) = extent(model, bodies);
     let (dx, dy) = ((x1 - x0).max(1e-3), (y1 - y0).max(1e-3));
     let scale = (MAX_SIDE_PX - 2.0 * BORDER_PX) / dx.max(dy);
     let w = (dx * scale + 2.0 * BORDER_PX).round() as u32;
-    let h = (dy * scale + 2.0 * BORDER_PX).round() as u32;
+    let h = (dy * scale + 2.0 * BORDER_PX + TITLE_PX).round() as u32;
     // World (x, y) to pixels, y up.
     let px = |p: &Vector3<f64>| -> (i32, i32) {
         (
@@ -230,6 +245,13 @@ fn draw(model: &Model, bodies: &[Body], path: &Path) -> Result<(), String> {
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     let e = |e: DrawingAreaErrorKind<_>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
+    let font = |size: f64| (crate::plot::FONT, size).into_font();
+    root.draw(&Text::new(
+        title.to_string(),
+        (BORDER_PX as i32, (TITLE_PX / 2.0 - 8.0).max(0.0) as i32),
+        font(18.0).color(&BLACK),
+    ))
+    .map_err(e)?;
     let corner_lo = px(&Vector3::new(x0, y0, 0.0));
     let corner_hi = px(&Vector3::new(x1, y1, 0.0));
     root.draw(&Rectangle::new(
@@ -265,6 +287,22 @@ fn draw(model: &Model, bodies: &[Body], path: &Path) -> Result<(), String> {
         root.draw(&Circle::new(c, radius_px(b.avoidance_radius_m), ring))
             .map_err(e)?;
     }
+    // Each body's id, beside its avoidance ring (the highlighted pair in red).
+    for b in bodies {
+        let (cx, cy) = px(&b.now_m);
+        let r = radius_px(b.avoidance_radius_m.max(b.collider_radius_m));
+        let colour = if b.highlighted {
+            VIOLATION_COLOUR
+        } else {
+            BLACK
+        };
+        root.draw(&Text::new(
+            b.id.clone(),
+            (cx + r + 3, cy - r - 3),
+            font(14.0).color(&colour),
+        ))
+        .map_err(e)?;
+    }
     // The violation: a line between the two bodies' centres.
     let marked: Vec<(i32, i32)> = bodies
         .iter()
@@ -285,6 +323,12 @@ fn draw(model: &Model, bodies: &[Body], path: &Path) -> Result<(), String> {
         root.draw(&PathElement::new(vec![(x, by - 4), (x, by + 4)], bar))
             .map_err(e)?;
     }
+    root.draw(&Text::new(
+        "1 m".to_string(),
+        (bx + len + 6, by - 7),
+        font(13.0).color(&BLACK),
+    ))
+    .map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
 }

@@ -50,6 +50,8 @@ fn draw_frame(data: &RunData, k: usize, buf: &mut [u8]) -> Result<(), String> {
         .d()?;
     chart
         .configure_mesh()
+        .x_label_formatter(&crate::plot::tick)
+        .y_label_formatter(&crate::plot::tick)
         .label_style((FONT, 10))
         .disable_mesh()
         .draw()

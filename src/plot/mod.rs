@@ -106,8 +106,20 @@ pub(crate) fn read_text(path: &Path) -> Result<String, PlotError> {
     })
 }
 
+/// An axis tick label: up to five decimals with the trailing zeros dropped (at least one kept),
+/// and never `-0.0` (a tick at −1e-17 is a tick at zero).
+pub(crate) fn tick(v: &f64) -> String {
+    let v = if v.abs() < 1e-9 { 0.0 } else { *v };
+    let text = format!("{v:.5}");
+    let trimmed = text.trim_end_matches('0');
+    match trimmed.strip_suffix('.') {
+        Some(whole) => format!("{whole}.0"),
+        None => trimmed.to_string(),
+    }
+}
+
 /// Register the embedded font once (plotters keeps a process-wide font table).
-fn ensure_font() -> Result<(), PlotError> {
+pub(crate) fn ensure_font() -> Result<(), PlotError> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, FONT_TTF).is_ok()
@@ -300,4 +312,19 @@ fn plot_variants(dir: &Path, summary: &VariantsSummary) -> Result<Vec<PathBuf>, 
     report::write_variants(summary, &runs, &overlays, &per_variant, &gif, &html)?;
     files.push(html);
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn tick_labels_are_short_and_never_negative_zero() {
+        assert_eq!(tick(&-1e-17), "0.0");
+        assert_eq!(tick(&-0.0), "0.0");
+        assert_eq!(tick(&0.07), "0.07");
+        assert_eq!(tick(&2.0), "2.0");
+        assert_eq!(tick(&0.30000000000000004), "0.3");
+        assert_eq!(tick(&-0.25), "-0.25");
+    }
 }

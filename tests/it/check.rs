@@ -229,6 +229,19 @@ fn must_fail_scenario_fails_naming_the_pair_in_table_junit_and_repro() {
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let width = u32::from_be_bytes(png[16..20].try_into().unwrap());
     assert!(width > 100, "width {width}");
+    // Issue 16: it had no title, time, labels or scale: the band above the pool now holds a
+    // title (dark text on white), and red text (the pair's ids) sits beside the red rings.
+    let img = image::load_from_memory(&png).unwrap().to_rgb8();
+    let dark = (0..img.width())
+        .flat_map(|x| (0..30).map(move |y| (x, y)))
+        .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&c| c < 100))
+        .count();
+    assert!(dark > 200, "{dark} dark pixels in the title band");
+    let red_text = img
+        .pixels()
+        .filter(|p| p[0] > 150 && p[1] < 90 && p[2] < 90)
+        .count();
+    assert!(red_text > 100, "{red_text} red pixels");
     assert!(!repro.join("crossing_obstacle-seed1").exists());
 
     // replay.sh reruns the same run: the same first contact.

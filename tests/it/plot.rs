@@ -265,3 +265,82 @@ fn cli_no_plots_then_plot_subcommand() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot plot"));
 }
+
+/// The texts of every `<text>` element of an SVG.
+fn svg_texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| {
+            let body = &t[t.find('>')? + 1..];
+            Some(body[..body.find("</text>")?].trim().to_string())
+        })
+        .collect()
+}
+
+/// Issue 16: with 14 pairs `distances.png` drew two pairs in one blue. Four robots and three
+/// obstacles are 18 pairs: the figure draws the ten closest, each in a colour of its own, and
+/// says so in its title; and no figure labels a tick `-0.0`.
+#[test]
+fn distances_of_many_pairs_stay_distinct_and_no_tick_reads_negative_zero() {
+    let mut toml = String::from(
+        "name = \"crowd\"\nduration_s = 2.0\n[pool]\nkind = \"open\"\n\
+         [sensing]\nmode = \"truth\"\n[controller]\nkind = \"pd\"\n",
+    );
+    for i in 0..4 {
+        let y = f64::from(i) * 1.5;
+        toml += &format!(
+            "[[robots]]\nid = \"robot-{i}\"\nstart_m = [0.0, {y}, -0.5]\n\
+             reference = {{ kind = \"line\", end_m = [3.0, {y}, -0.5], speed_mps = 0.1 }}\n"
+        );
+    }
+    for j in 0..3 {
+        let x = 1.0 + f64::from(j);
+        toml += &format!(
+            "[[obstacles]]\nid = \"post-{j}\"\nradius_m = 0.2\n\
+             path = {{ start_m = [{x}, 6.0, -0.5], end_m = [{x}, -1.0, -0.5], speed_mps = 0.05 }}\n"
+        );
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("crowd.toml");
+    std::fs::write(&file, &toml).unwrap();
+    let model = Model::load(&file, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let out = tmp.path().join("run");
+    run_model(&model, &out, RunOptions::default()).unwrap();
+    plot_run(&out).unwrap();
+    let svg = std::fs::read_to_string(out.join("plots/distances.svg")).unwrap();
+    let colours: std::collections::BTreeSet<&str> = svg
+        .split("<polyline")
+        .skip(1)
+        .filter(|e| e.contains("stroke-width=\"2\""))
+        .filter_map(|e| {
+            let at = e.find("stroke=\"")? + "stroke=\"".len();
+            Some(&e[at..at + 7])
+        })
+        // The reference lines (safe, contact) are greys.
+        .filter(|c| !(c[1..3] == c[3..5] && c[3..5] == c[5..7]))
+        .collect();
+    assert_eq!(colours.len(), 10, "one colour per pair drawn: {colours:?}");
+    let texts = svg_texts(&svg);
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("the 10 closest of 18 pairs")),
+        "{texts:?}"
+    );
+    let legend = texts.iter().filter(|t| t.contains(" – ")).count();
+    assert_eq!(legend, 10, "{texts:?}");
+    for entry in std::fs::read_dir(out.join("plots")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|x| x == "svg") {
+            let text = std::fs::read_to_string(&path).unwrap();
+            for t in svg_texts(&text) {
+                assert!(
+                    !(t.starts_with("-0.0")
+                        && t.trim_start_matches("-0.").chars().all(|c| c == '0')),
+                    "{}: tick `{t}`",
+                    path.display()
+                );
+            }
+        }
+    }
+}

@@ -56,6 +56,9 @@ struct BrowserCheck {
     images: Vec<(String, u64, u64)>,
     /// Problems: page errors, console lines, images not shown, a check that never ran.
     problems: Vec<String>,
+    /// The page's visible text as the browser laid it out (`document.body.innerText`
+    /// approximated by the DOM with its tags and data URIs removed).
+    text: String,
 }
 
 fn chromium() -> Option<PathBuf> {
@@ -156,6 +159,7 @@ fn browser_check(html: &Path) -> Option<BrowserCheck> {
         return Some(BrowserCheck {
             images: Vec::new(),
             problems,
+            text: String::new(),
         });
     };
     let rest = &dom[at + MARK_OPEN.len()..];
@@ -173,7 +177,29 @@ fn browser_check(html: &Path) -> Option<BrowserCheck> {
         }
         images.push((alt, w, h));
     }
-    Some(BrowserCheck { images, problems })
+    Some(BrowserCheck {
+        images,
+        problems,
+        text: visible_text(&dom[..at]),
+    })
+}
+
+/// The text of `dom` outside its tags (and without `data:` URIs), unescaped.
+fn visible_text(dom: &str) -> String {
+    let mut out = String::new();
+    let mut in_tag = false;
+    for c in dom.chars() {
+        match c {
+            '<' => in_tag = true,
+            '>' if in_tag => {
+                in_tag = false;
+                out.push(' ');
+            }
+            c if !in_tag => out.push(c),
+            _ => {}
+        }
+    }
+    unescape_text(&out)
 }
 
 /// Image files a report in `dir` must show: every PNG under `dir` (its plots, and for a
@@ -393,5 +419,41 @@ fn browser_checker_catches_broken_reports() {
             "{name}: the checker missed it ({expect}): {:?}",
             c.problems
         );
+    }
+}
+
+/// Issue 16: the report showed Rust's names (`MoacAmpc`, `Noisy`); a person reads the
+/// scenario's spelling (`moac-ampc`, `noisy`) everywhere.
+#[test]
+fn report_shows_the_scenarios_names_not_rusts_in_chromium() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    crate::run_ok(
+        crate::shoal()
+            .args(["run", "--quiet", "--no-plots", "--set", "duration_s=2"])
+            .args(["--set", "sensing.mode=noisy", "--out"])
+            .arg(&dir)
+            .arg(
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("scenarios/paper/fig10_single_obstacle.toml"),
+            ),
+    );
+    crate::run_ok(crate::shoal().arg("plot").arg(&dir));
+    let Some(check) = browser_check(&dir.join("report.html")) else {
+        eprintln!("SHOAL_SKIP_BROWSER_TESTS=1: browser check of report.html skipped");
+        return;
+    };
+    assert!(check.problems.is_empty(), "{:#?}", check.problems);
+    let words: Vec<&str> = check
+        .text
+        .split(|c: char| !(c.is_alphanumeric() || c == '-'))
+        .collect();
+    for shown in ["moac-ampc", "rs-ampc", "noisy"] {
+        assert!(words.contains(&shown), "`{shown}` not in the report");
+    }
+    for rust in [
+        "MoacAmpc", "RsAmpc", "Ampc", "Noisy", "Truth", "Camera", "XJets",
+    ] {
+        assert!(!words.contains(&rust), "Rust's `{rust}` in the report");
     }
 }

@@ -145,6 +145,8 @@ impl Figure for CurrentArrows<'_> {
                 .d()?;
             chart
                 .configure_mesh()
+                .x_label_formatter(&crate::plot::tick)
+                .y_label_formatter(&crate::plot::tick)
                 .label_style((FONT, 12))
                 .light_line_style(RGBColor(240, 240, 240))
                 .draw()

@@ -51,6 +51,66 @@ pub(super) fn pair_distance_lines(data: &RunData, width: u32) -> Vec<(String, Li
         .collect()
 }
 
+/// Most pairs the figure draws: beyond this many, lines of a dozen colours can no longer be told
+/// apart, so only the pairs that came closest to their safe distance are drawn.
+pub(crate) const MAX_PAIRS_SHOWN: usize = 10;
+
+/// Ten colours that stay distinct from each other and from the grey reference lines (Tableau 10
+/// with its grey replaced), for figures with more pairs than the robots' own colours can mark.
+const PAIR_COLORS: [RGBColor; MAX_PAIRS_SHOWN] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(0, 0, 128),
+];
+
+/// The pair lines the figure draws, and how many pairs there were: all of them when they are
+/// few, else the [`MAX_PAIRS_SHOWN`] that came closest to their safe distance (in the pairs'
+/// order). Where two drawn lines would share a colour and dash, all get [`PAIR_COLORS`].
+fn shown_pairs(data: &RunData) -> (Vec<(Line, f64, f64)>, usize) {
+    let mut all: Vec<(Line, f64, f64)> = pair_distance_lines(data, 2)
+        .into_iter()
+        .map(|(_, line, safe, contact)| (line, safe, contact))
+        .collect();
+    let n = all.len();
+    if n > MAX_PAIRS_SHOWN {
+        let margin = |(l, safe, _): &(Line, f64, f64)| {
+            l.points
+                .iter()
+                .map(|p| p.1 - safe)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| margin(&all[a]).total_cmp(&margin(&all[b])).then(a.cmp(&b)));
+        let mut keep = order[..MAX_PAIRS_SHOWN].to_vec();
+        keep.sort_unstable();
+        let mut k = 0;
+        all.retain(|_| {
+            let kept = keep.binary_search(&k).is_ok();
+            k += 1;
+            kept
+        });
+    }
+    let style = |l: &Line| (l.color.0, l.color.1, l.color.2, l.dashed);
+    let repeats = all
+        .iter()
+        .enumerate()
+        .any(|(i, a)| all[..i].iter().any(|b| style(&b.0) == style(&a.0)));
+    if repeats {
+        for (k, (l, _, _)) in all.iter_mut().enumerate() {
+            l.color = PAIR_COLORS[k % PAIR_COLORS.len()];
+            l.dashed = false;
+        }
+    }
+    (all, n)
+}
+
 figure! {
     /// Fig 10b, 15, 18: distances between robot–obstacle and robot–robot pairs.
     pub(crate) struct Distances<'a> {
@@ -58,9 +118,20 @@ figure! {
     }
     name: "distances",
     size: (SERIES_W, 520),
-    caption: |_| {
-        "Centre distances of every robot–obstacle and robot–robot pair; dashed: the sum of the \
-         avoidance radii (the safe distance), dotted grey: the sum of the collider radii (contact)."
+    caption: |data| {
+        let n = data.pair_count();
+        let which = if n > MAX_PAIRS_SHOWN {
+            format!(
+                "the {MAX_PAIRS_SHOWN} of the {n} robot–obstacle and robot–robot pairs that came \
+                 closest to their safe distance"
+            )
+        } else {
+            "every robot–obstacle and robot–robot pair".to_string()
+        };
+        format!(
+            "Centre distances of {which}; dashed: the sum of the avoidance radii (the safe \
+             distance), dotted grey: the sum of the collider radii (contact)."
+        )
     },
     draw: |data, root| {
         let tr = data.time_range_s();
@@ -73,7 +144,8 @@ figure! {
                 v.push(x);
             }
         };
-        for (_, line, safe, contact) in pair_distance_lines(data, 2) {
+        let (shown, n) = shown_pairs(data);
+        for (line, safe, contact) in shown {
             add(&mut safes, safe);
             add(&mut contacts, contact);
             lines.push(line);
@@ -90,9 +162,16 @@ figure! {
         for contact in contacts {
             lines.push(hline(tr, contact, None, RGBColor(160, 160, 160)));
         }
+        let title = match n > MAX_PAIRS_SHOWN {
+            true => format!(
+                "{}: pair distances (the {MAX_PAIRS_SHOWN} closest of {n} pairs)",
+                data.model.scenario().name
+            ),
+            false => format!("{}: pair distances", data.model.scenario().name),
+        };
         panels(
             root,
-            &format!("{}: pair distances", data.model.scenario().name),
+            &title,
             tr,
             vec![("distance (m)".to_string(), lines)],
         )

@@ -303,6 +303,8 @@ fn plan_chart<'a, DB: DrawingBackend>(
         .d()?;
     chart
         .configure_mesh()
+        .x_label_formatter(&crate::plot::tick)
+        .y_label_formatter(&crate::plot::tick)
         .x_desc("x (m)")
         .y_desc("y (m)")
         .label_style((FONT, 14))

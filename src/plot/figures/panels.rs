@@ -117,6 +117,8 @@ pub(crate) fn panels<DB: DrawingBackend>(
             .d()?;
         let mut mesh = chart.configure_mesh();
         mesh.y_desc(ylabel.as_str())
+            .x_label_formatter(&crate::plot::tick)
+            .y_label_formatter(&crate::plot::tick)
             .label_style((FONT, 13))
             .light_line_style(RGBColor(235, 235, 235));
         if k == last {
