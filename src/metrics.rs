@@ -151,14 +151,33 @@ pub struct TrackerStats {
     pub id_switches: u64,
 }
 
+/// How the vision tracker did on one body (camera mode): its recall and how long it was outside
+/// the camera's view (its centre projecting outside the image of the camera that took the frame).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BodyTracking {
+    /// Body id.
+    pub id: String,
+    /// Fraction of frames in which the body was fixed and the fix accepted.
+    pub recall: f64,
+    /// Frames in which the body was outside the camera's view.
+    pub frames_out_of_view: u64,
+    /// Time the body spent outside the camera's view (frames × frame period), s.
+    pub out_of_view_s: f64,
+    /// Time of the first frame that did not see it, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_out_of_view_t_s: Option<f64>,
+}
+
 /// Running sums behind [`TrackerStats`].
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 struct TrackerAcc {
     frames: u64,
     sightings: u64,
     accepted: u64,
     sq_err_m2: f64,
     id_switches: u64,
+    /// Per body (robots, then obstacles): accepted fixes, frames out of view, first such time.
+    bodies: Vec<(u64, u64, Option<f64>)>,
 }
 
 #[derive(Debug, Clone)]
@@ -271,12 +290,25 @@ impl Metrics {
         }
     }
 
-    /// A camera frame's outcome against the bodies' true positions (robots, then obstacles).
-    pub fn observe_frame(&mut self, report: &FrameReport, truth_m: &[Vector3<f64>]) {
+    /// A camera frame's outcome against the bodies' true positions (robots, then obstacles);
+    /// `in_view[k]` says whether body k was inside the frame.
+    pub fn observe_frame(
+        &mut self,
+        report: &FrameReport,
+        truth_m: &[Vector3<f64>],
+        in_view: &[bool],
+    ) {
         let Some(st) = self.tracker.as_mut() else {
             return;
         };
         st.frames += 1;
+        st.bodies.resize(truth_m.len(), (0, 0, None));
+        for (k, seen) in in_view.iter().enumerate() {
+            if let (false, Some(b)) = (*seen, st.bodies.get_mut(k)) {
+                b.1 += 1;
+                b.2 = b.2.or(Some(report.t_s));
+            }
+        }
         for (k, obs) in report
             .robots
             .iter()
@@ -290,6 +322,9 @@ impl Metrics {
             );
             if let (true, Some(fix), Some(own)) = (accepted, obs.fix_m, truth_m.get(k)) {
                 st.accepted += 1;
+                if let Some(b) = st.bodies.get_mut(k) {
+                    b.0 += 1;
+                }
                 let e = (fix - own).xy().norm();
                 st.sq_err_m2 += e * e;
                 let nearest = truth_m
@@ -306,12 +341,35 @@ impl Metrics {
 
     /// The tracker's statistics so far (`camera` mode only).
     pub fn tracker_stats(&self) -> Option<TrackerStats> {
-        self.tracker.map(|st| TrackerStats {
+        self.tracker.as_ref().map(|st| TrackerStats {
             frames: st.frames,
             recall: st.accepted as f64 / st.sightings.max(1) as f64,
             rmse_m: (st.sq_err_m2 / st.accepted.max(1) as f64).sqrt(),
             id_switches: st.id_switches,
         })
+    }
+
+    /// Each body's tracking (`camera` mode; robots, then obstacles), a frame lasting
+    /// `frame_period_s`.
+    pub fn body_tracking(&self, frame_period_s: f64) -> Vec<BodyTracking> {
+        let Some(st) = &self.tracker else {
+            return Vec::new();
+        };
+        self.robot_ids
+            .iter()
+            .chain(&self.obstacle_ids)
+            .enumerate()
+            .map(|(k, id)| {
+                let (accepted, out, first) = st.bodies.get(k).copied().unwrap_or_default();
+                BodyTracking {
+                    id: id.clone(),
+                    recall: accepted as f64 / st.frames.max(1) as f64,
+                    frames_out_of_view: out,
+                    out_of_view_s: out as f64 * frame_period_s,
+                    first_out_of_view_t_s: first,
+                }
+            })
+            .collect()
     }
 
     /// Number of monitored pairs.

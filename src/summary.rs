@@ -6,7 +6,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::{PairSummary, RobotSummary, TrackerStats};
+use crate::metrics::{BodyTracking, PairSummary, RobotSummary, TrackerStats};
 use crate::model::Model;
 
 /// How a run ended.
@@ -96,6 +96,9 @@ pub struct Summary {
     /// The vision tracker against ground truth (camera runs only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tracker: Option<TrackerStats>,
+    /// The tracker per body, with the time each spent outside the camera's view (camera runs).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tracker_bodies: Vec<BodyTracking>,
     /// What drew the camera frames (`wgpu: <adapter>` or `raycast (CPU)`), if any were drawn.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_renderer: Option<String>,
@@ -206,6 +209,18 @@ impl Summary {
                 100.0 * t.recall,
                 1000.0 * t.rmse_m,
                 t.id_switches
+            );
+        }
+        for b in s.tracker_bodies.iter().filter(|b| b.frames_out_of_view > 0) {
+            let _ = writeln!(
+                out,
+                "  warning: {} was outside the camera's view for {:.1} s ({} frames, the first \
+                 at t = {:.1} s); its recall {:.1} %",
+                b.id,
+                b.out_of_view_s,
+                b.frames_out_of_view,
+                b.first_out_of_view_t_s.unwrap_or(0.0),
+                100.0 * b.recall
             );
         }
         if let Some(r) = &s.camera_renderer {

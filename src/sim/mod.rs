@@ -425,6 +425,7 @@ impl Simulation {
             robots: m.robot_summaries(),
             pairs: m.pair_summaries(),
             tracker: m.tracker_stats(),
+            tracker_bodies: m.body_tracking(1.0 / self.model.sensing().camera.rate_hz),
             camera_renderer: self.frame_source(),
             frames_written: None,
             provenance: Some(Provenance::of(&self.model)),

@@ -307,7 +307,17 @@ fn camera_stage(model: &Model, cam: &mut Camera<'_>, d: &mut Data) -> Result<(),
             .chain(obstacles.iter())
             .map(|s| s.position_m)
             .collect();
-        d.metrics.observe_frame(report, &truth);
+        // Inside the view: the centre projects into the image of the camera that took it.
+        let (w, h) = (f64::from(taken_by.width_px), f64::from(taken_by.height_px));
+        let in_view: Vec<bool> = truth
+            .iter()
+            .map(|p| {
+                taken_by
+                    .pixel_from_world(p)
+                    .is_some_and(|px| (0.0..w).contains(&px.x) && (0.0..h).contains(&px.y))
+            })
+            .collect();
+        d.metrics.observe_frame(report, &truth, &in_view);
     }
     let image = Arc::new(image);
     d.frames.push(FrameRecord {

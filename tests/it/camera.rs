@@ -417,3 +417,58 @@ fn with_lens_distortion_labels_and_tracker_follow_the_lens() {
     assert!(rmse_m <= 0.01, "RMSE {rmse_m} m");
     assert_eq!(s.switches, 0);
 }
+
+/// Issue 16: a run whose camera did not see a robot printed only a low recall. The summary and
+/// the terminal now say which body was outside the view, for how long and from when, and the
+/// recall per body.
+#[test]
+fn a_body_outside_the_camera_view_is_named_with_its_time_and_recall() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let file =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/pool_formation.toml");
+    let run = crate::run_ok(
+        crate::shoal()
+            .args(["run", "--no-plots", "--set", "duration_s=1"])
+            // The camera over the far end of the pool: the robots start outside its view.
+            .args(["--set", "sensing.camera.position_xy_m=[3.0, 1.2]", "--out"])
+            .arg(&out)
+            .arg(&file),
+    );
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let s: shoal::Summary =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let by_id = |id: &str| s.tracker_bodies.iter().find(|b| b.id == id).unwrap();
+    let (robot, obstacle) = (by_id("robot-1"), by_id("obstacle-1"));
+    let frames = s.tracker.unwrap().frames;
+    assert_eq!(robot.frames_out_of_view, frames);
+    approx::assert_relative_eq!(robot.out_of_view_s, frames as f64 / 10.0);
+    assert_eq!(robot.recall, 0.0);
+    assert_eq!(obstacle.frames_out_of_view, 0);
+    assert!(obstacle.recall > 0.9);
+    assert!(
+        stdout.contains("warning: robot-1 was outside the camera's view for"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("obstacle-1 was outside"), "{stdout}");
+
+    // The main job's camera sees everything: no body is reported out of view.
+    let out = tmp.path().join("seen");
+    crate::run_ok(
+        crate::shoal()
+            .args([
+                "run",
+                "--quiet",
+                "--no-plots",
+                "--set",
+                "duration_s=1",
+                "--out",
+            ])
+            .arg(&out)
+            .arg(&file),
+    );
+    let s: shoal::Summary =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s.tracker_bodies.len(), 3);
+    assert!(s.tracker_bodies.iter().all(|b| b.frames_out_of_view == 0));
+}
