@@ -107,6 +107,18 @@ impl Actuator {
         }
     }
 
+    /// `x_jets`: the four jets' thrusts now (after the lag), N; `None` for `direct`.
+    pub fn jet_thrusts_n(&self) -> Option<[f64; 4]> {
+        (self.cfg.kind == ActuationKind::XJets).then(|| {
+            [
+                self.jets_n[0],
+                self.jets_n[1],
+                self.jets_n[2],
+                self.jets_n[3],
+            ]
+        })
+    }
+
     /// The allocation matrix (`x_jets`), thrusts → body (F_x, F_y, τ_z).
     pub fn allocation(&self) -> &Matrix3x4<f64> {
         &self.alloc
@@ -182,12 +194,7 @@ impl Actuator {
                     force_world_n: force_world,
                     torque_z_nm: wrench.z,
                     saturated,
-                    jet_thrusts_n: Some([
-                        self.jets_n[0],
-                        self.jets_n[1],
-                        self.jets_n[2],
-                        self.jets_n[3],
-                    ]),
+                    jet_thrusts_n: self.jet_thrusts_n(),
                 }
             }
         }

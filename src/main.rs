@@ -267,10 +267,19 @@ fn load_or_report(
     seed: Option<u64>,
     set: &[Override],
 ) -> Result<Model, ExitCode> {
-    load(file, seed, set).map_err(|e| {
+    let model = load(file, seed, set).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(EXIT_BAD_INPUT)
-    })
+    })?;
+    print_warnings(&model);
+    Ok(model)
+}
+
+/// The scenario's warnings on stderr, one `warning: FILE:LINE:COL: FIELD: MESSAGE` per line.
+fn print_warnings(model: &Model) {
+    for w in model.warnings() {
+        eprintln!("warning: {w}");
+    }
 }
 
 fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
@@ -278,6 +287,7 @@ fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
     for f in files {
         match Model::load_with(f, set) {
             Ok(m) => {
+                print_warnings(&m);
                 // Each variant must make a valid scenario too.
                 let mut ok = true;
                 for v in m.variants() {

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{ControlOutput, ControlStatus};
 use crate::model::Model;
+use crate::planning::Reference;
 use crate::scenario::SensingMode;
 use crate::sensing::{FrameReport, ObservationStatus};
 
@@ -50,6 +51,10 @@ impl From<Vector3<f64>> for Axes {
     }
 }
 
+/// How long after its reference stops a robot is given to settle before [`RobotSummary`]'s
+/// `hold_error_m` window opens, s.
+pub const HOLD_SETTLE_S: f64 = 5.0;
+
 /// Summary of one robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotSummary {
@@ -59,12 +64,28 @@ pub struct RobotSummary {
     pub tracking_rmse_m: f64,
     /// Mean squared tracking error per world axis, m².
     pub tracking_mse_m2: Axes,
-    /// Length of the path actually travelled, m.
+    /// Length of the path actually travelled, m (the whole run: `hold_path_m` included).
     pub path_length_m: f64,
     /// Length of the reference path, m.
     pub reference_length_m: f64,
-    /// First time within the goal tolerance of the reference's final point, s (null: never).
+    /// Time the reference stops at its end point, s (null: it runs to the end of the run).
+    pub reference_end_s: Option<f64>,
+    /// Settle-and-stay time: the first control step from which the robot stays within the goal
+    /// tolerance of the reference's end point to the end of the run, s (null: it is outside at
+    /// the end).
     pub time_to_goal_s: Option<f64>,
+    /// The first control step within the goal tolerance of the end point, s (null: never); a
+    /// robot that overshoots and leaves again keeps this time but not `time_to_goal_s`.
+    pub first_goal_entry_s: Option<f64>,
+    /// Distance to the reference at the last control step, m (to the end point once the
+    /// reference has stopped).
+    pub final_error_m: f64,
+    /// Path travelled after the reference stopped, m: station-keeping motion (0 when it never
+    /// stops within the run).
+    pub hold_path_m: f64,
+    /// Largest distance to the end point from [`HOLD_SETTLE_S`] after the reference stops to
+    /// the end of the run, m (null when the run ends before that window opens).
+    pub hold_error_m: Option<f64>,
     /// ∫|τ| dt of the applied force, N s.
     pub control_effort_ns: f64,
     /// Largest |component| of the applied force, N.
@@ -73,7 +94,11 @@ pub struct RobotSummary {
     pub saturated_steps: u64,
     /// Largest |component| of the change of commanded force between control steps (Δτ), N.
     pub max_abs_dtau_n: f64,
-    /// Path length over reference path length, minus 1 (null for a zero-length reference).
+    /// RMS over control steps of |τ_k − τ_{k−1}| of the commanded force, N: how much the
+    /// command moves per step (chatter shows here).
+    pub rms_dtau_n: f64,
+    /// Path travelled until the reference stops over the reference's length, minus 1 (null
+    /// for a zero-length reference); motion after the stop is `hold_path_m`.
     pub path_excess_ratio: Option<f64>,
     /// Control steps whose soft (slack) constraint was active.
     pub slack_active_steps: u64,
@@ -161,13 +186,30 @@ struct TrackerAcc {
     id_switches: u64,
 }
 
+/// What the metrics need of a robot's reference.
+#[derive(Debug, Clone, Copy)]
+struct ReferenceFacts {
+    length_m: f64,
+    end_s: f64,
+    goal_m: Vector3<f64>,
+    goal_tolerance_m: f64,
+}
+
 #[derive(Debug, Clone)]
 struct RobotAcc {
+    reference: ReferenceFacts,
     sq_err: Vector3<f64>,
     samples: u64,
     path_length_m: f64,
+    hold_path_m: f64,
     last_position_m: Vector3<f64>,
-    time_to_goal_s: Option<f64>,
+    first_goal_entry_s: Option<f64>,
+    /// Since when the robot has been within the goal tolerance without leaving it.
+    settled_since_s: Option<f64>,
+    final_error_m: f64,
+    hold_error_m: Option<f64>,
+    sum_sq_dtau_n2: f64,
+    dtau_samples: u64,
     effort_ns: f64,
     max_abs_tau_n: f64,
     saturated_steps: u64,
@@ -205,7 +247,7 @@ struct PairAcc {
 pub struct Metrics {
     robot_ids: Vec<String>,
     obstacle_ids: Vec<String>,
-    reference_lengths_m: Vec<f64>,
+    duration_s: f64,
     robots: Vec<RobotAcc>,
     pairs: Vec<PairAcc>,
     wall_touching: Vec<bool>,
@@ -214,18 +256,40 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// Empty metrics for `model`; pairs are robot–robot (i < j) then robot–obstacle.
-    pub fn new(model: &Model, reference_lengths_m: Vec<f64>) -> Self {
+    /// Empty metrics for `model` whose robots follow `references` (one per robot, in order);
+    /// pairs are robot–robot (i < j) then robot–obstacle.
+    pub fn new(model: &Model, references: &[Reference]) -> Self {
         let robots_m = model.robots();
         let n = robots_m.len();
         let robots = robots_m
             .iter()
-            .map(|r| RobotAcc {
+            .enumerate()
+            .map(|(i, r)| RobotAcc {
+                reference: references.get(i).map_or(
+                    ReferenceFacts {
+                        length_m: 0.0,
+                        end_s: f64::INFINITY,
+                        goal_m: r.start_m,
+                        goal_tolerance_m: r.goal_tolerance_m,
+                    },
+                    |rf| ReferenceFacts {
+                        length_m: rf.length_m(),
+                        end_s: rf.end_s(),
+                        goal_m: rf.goal_m(),
+                        goal_tolerance_m: rf.goal_tolerance_m(),
+                    },
+                ),
                 sq_err: Vector3::zeros(),
                 samples: 0,
                 path_length_m: 0.0,
+                hold_path_m: 0.0,
                 last_position_m: r.start_m,
-                time_to_goal_s: None,
+                first_goal_entry_s: None,
+                settled_since_s: None,
+                final_error_m: 0.0,
+                hold_error_m: None,
+                sum_sq_dtau_n2: 0.0,
+                dtau_samples: 0,
                 effort_ns: 0.0,
                 max_abs_tau_n: 0.0,
                 saturated_steps: 0,
@@ -262,7 +326,7 @@ impl Metrics {
         Self {
             robot_ids: robots_m.iter().map(|r| r.id.clone()).collect(),
             obstacle_ids: model.obstacles().iter().map(|o| o.id.clone()).collect(),
-            reference_lengths_m,
+            duration_s: model.duration_s(),
             robots,
             pairs,
             wall_touching: vec![false; n],
@@ -339,37 +403,52 @@ impl Metrics {
         }
     }
 
-    /// A control-step sample of robot `i`'s tracking error and goal distance.
+    /// A control-step sample of robot `i` at `t_s`: its position against the reference then.
     pub fn observe_tracking(
         &mut self,
         i: usize,
         t_s: f64,
         position_m: &Vector3<f64>,
         reference_m: &Vector3<f64>,
-        goal_m: &Vector3<f64>,
-        goal_tolerance_m: f64,
     ) {
         if let Some(r) = self.robots.get_mut(i) {
             let e = position_m - reference_m;
             r.sq_err += e.component_mul(&e);
             r.samples += 1;
-            if r.time_to_goal_s.is_none() && (position_m - goal_m).norm() <= goal_tolerance_m {
-                r.time_to_goal_s = Some(t_s);
+            r.final_error_m = e.norm();
+            let goal = &r.reference;
+            let to_goal_m = (position_m - goal.goal_m).norm();
+            if to_goal_m <= goal.goal_tolerance_m {
+                r.first_goal_entry_s.get_or_insert(t_s);
+                r.settled_since_s.get_or_insert(t_s);
+            } else {
+                r.settled_since_s = None;
+            }
+            // The station-keeping window (a tiny slack absorbs the control clock's rounding).
+            if t_s + 1e-9 >= goal.end_s + HOLD_SETTLE_S {
+                r.hold_error_m = Some(r.hold_error_m.map_or(to_goal_m, |m| m.max(to_goal_m)));
             }
         }
     }
 
-    /// A physics-step sample of robot `i`: its position after the step, applied force, saturation.
+    /// A physics-step sample of robot `i`: its position after the step that ended at `t_s`,
+    /// the applied force, saturation.
     pub fn observe_physics(
         &mut self,
         i: usize,
+        t_s: f64,
         dt_s: f64,
         position_m: &Vector3<f64>,
         force_n: &Vector3<f64>,
         saturated: bool,
     ) {
         if let Some(r) = self.robots.get_mut(i) {
-            r.path_length_m += (position_m - r.last_position_m).norm();
+            let step_m = (position_m - r.last_position_m).norm();
+            r.path_length_m += step_m;
+            // A step that starts at or after the reference's stop is station keeping.
+            if t_s - dt_s + 1e-9 >= r.reference.end_s {
+                r.hold_path_m += step_m;
+            }
             r.last_position_m = *position_m;
             r.effort_ns += force_n.norm() * dt_s;
             r.max_abs_tau_n = r.max_abs_tau_n.max(force_n.amax());
@@ -400,6 +479,8 @@ impl Metrics {
             let f = output.command.force_n;
             if let Some(last) = r.last_command_n {
                 r.max_abs_dtau_n = r.max_abs_dtau_n.max((f - last).amax());
+                r.sum_sq_dtau_n2 += (f - last).norm_squared();
+                r.dtau_samples += 1;
             }
             r.last_command_n = Some(f);
         }
@@ -458,21 +539,27 @@ impl Metrics {
             .map(|(i, r)| {
                 let n = r.samples.max(1) as f64;
                 let mse = r.sq_err / n;
+                let reference = &r.reference;
+                let stops = reference.end_s < self.duration_s;
                 RobotSummary {
                     id: self.robot_ids[i].clone(),
                     tracking_rmse_m: (mse.x + mse.y + mse.z).sqrt(),
                     tracking_mse_m2: mse.into(),
                     path_length_m: r.path_length_m,
-                    reference_length_m: self.reference_lengths_m.get(i).copied().unwrap_or(0.0),
-                    time_to_goal_s: r.time_to_goal_s,
+                    reference_length_m: reference.length_m,
+                    reference_end_s: stops.then_some(reference.end_s),
+                    time_to_goal_s: r.settled_since_s,
+                    first_goal_entry_s: r.first_goal_entry_s,
+                    final_error_m: r.final_error_m,
+                    hold_path_m: r.hold_path_m,
+                    hold_error_m: r.hold_error_m,
                     control_effort_ns: r.effort_ns,
                     max_abs_tau_n: r.max_abs_tau_n,
                     saturated_steps: r.saturated_steps,
                     max_abs_dtau_n: r.max_abs_dtau_n,
-                    path_excess_ratio: {
-                        let reference = self.reference_lengths_m.get(i).copied().unwrap_or(0.0);
-                        (reference > 0.0).then(|| r.path_length_m / reference - 1.0)
-                    },
+                    rms_dtau_n: (r.sum_sq_dtau_n2 / r.dtau_samples.max(1) as f64).sqrt(),
+                    path_excess_ratio: (reference.length_m > 0.0)
+                        .then(|| (r.path_length_m - r.hold_path_m) / reference.length_m - 1.0),
                     slack_active_steps: r.slack_active_steps,
                     qp: QpSummary {
                         solves: r.qp_solves,
@@ -582,7 +669,7 @@ mod tests {
             path = { start_m = [3.0, 5.0, -0.3], end_m = [4.0, 5.0, -0.3], speed_mps = 0.1 }
         "#,
         );
-        let m = Metrics::new(&s, vec![0.0; 4]);
+        let m = Metrics::new(&s, &[]);
         assert_eq!(m.pair_count(), 6 + 8);
         for k in 0..m.pair_count() {
             let (kind, a, b) = m.pair_bodies(k).unwrap();
@@ -594,7 +681,7 @@ mod tests {
 
     #[test]
     fn contacts_count_onsets_and_minimum_distance_keeps_its_time() {
-        let mut m = Metrics::new(&two_robots_in_open_water(), vec![0.0; 2]);
+        let mut m = Metrics::new(&two_robots_in_open_water(), &[]);
         for (k, (d, touch)) in [
             (1.0, false),
             (0.3, true),
@@ -619,8 +706,63 @@ mod tests {
     }
 
     #[test]
+    fn goal_time_is_settle_and_stay_and_motion_after_the_stop_is_hold_path() {
+        // One robot on a 1 m line at 0.1 m/s (stops at 10 s), run 20 s, tolerance 5 cm.
+        let model = Model::from_toml(
+            r#"
+            name = "t"
+            duration_s = 20.0
+            [pool]
+            kind = "open"
+            [[robots]]
+            start_m = [0.0, 0.0, -0.3]
+            reference = { kind = "line", end_m = [1.0, 0.0, -0.3], speed_mps = 0.1 }
+        "#,
+            "t.toml",
+            &[],
+        )
+        .unwrap();
+        let refs = Reference::for_model(&model);
+        let mut m = Metrics::new(&model, &refs);
+        let goal: Vector3<f64> = Vector3::new(1.0, 0.0, -0.3);
+        // x(t): on the reference until 9 s, overshoots to 1.10 m by 12 s, back at 1.01 m from 14 s.
+        let x_at = |t: f64| match t {
+            t if t <= 9.0 => 0.1 * t,
+            t if t <= 12.0 => 0.9 + 0.2 * (t - 9.0) / 3.0,
+            t if t <= 14.0 => 1.1 - 0.09 * (t - 12.0) / 2.0,
+            _ => 1.01,
+        };
+        for k in 0..200 {
+            let t = k as f64 * 0.1;
+            let p = Vector3::new(x_at(t), 0.0, -0.3);
+            let r = refs[0].sample(t).0;
+            m.observe_tracking(0, t, &p, &r);
+            let next = Vector3::new(x_at(t + 0.1), 0.0, -0.3);
+            m.observe_physics(0, t + 0.1, 0.1, &next, &Vector3::zeros(), false);
+        }
+        let r = &m.robot_summaries()[0];
+        // First within 5 cm at 9.8 s (x = 0.953), left at ~10.6 s, back to stay at ~13.0 s.
+        assert!((r.first_goal_entry_s.unwrap() - 9.8).abs() < 1e-9, "{r:?}");
+        let settled = r.time_to_goal_s.unwrap();
+        assert!(settled > 12.5 && settled < 13.5, "{settled}");
+        assert_eq!(r.reference_end_s, Some(10.0));
+        // Path: 0.9 m to 9 s, then 0.2 out and 0.09 back; x(10 s) = 0.9667 m before the stop.
+        let before = 0.9 + 0.2 / 3.0;
+        assert!((r.path_length_m - 1.19).abs() < 1e-6, "{}", r.path_length_m);
+        assert!(
+            (r.hold_path_m - (1.19 - before)).abs() < 1e-6,
+            "{}",
+            r.hold_path_m
+        );
+        assert!((r.path_excess_ratio.unwrap() - (before - 1.0)).abs() < 1e-6);
+        // The hold window opens 5 s after the stop (15 s): 1 cm off from then on.
+        assert!((r.hold_error_m.unwrap() - 0.01).abs() < 1e-9);
+        assert!((r.final_error_m - (goal - Vector3::new(1.01, 0.0, -0.3)).norm()).abs() < 1e-9);
+    }
+
+    #[test]
     fn positions_are_kept_at_the_minimum_and_the_first_contact() {
-        let mut m = Metrics::new(&two_robots_in_open_water(), vec![0.0; 2]);
+        let mut m = Metrics::new(&two_robots_in_open_water(), &[]);
         let a = Vector3::new(0.0, 0.0, -0.3);
         for (k, (x, touch)) in [(1.0, false), (0.3, true), (0.25, true), (0.6, false)]
             .into_iter()

@@ -10,9 +10,7 @@
 use nalgebra::{Rotation3, Vector3};
 
 use crate::model::{Model, RobotModel};
-use crate::scenario::{
-    CenterConfig, CenterKind, FormationConfig, FormationShape, ReferenceConfig, ReferenceKind,
-};
+use crate::scenario::{CenterConfig, CenterKind, FormationConfig, ReferenceConfig, ReferenceKind};
 
 /// The reference over the prediction horizon: sample k is at t + k·T, k = 0..=Np.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -239,24 +237,7 @@ impl CenterTrajectory {
 
 /// The offsets P_Fi of a formation's members in the formation frame, m.
 pub fn formation_offsets(config: &FormationConfig, members: usize) -> Vec<Vector3<f64>> {
-    match config.shape {
-        FormationShape::Offsets => config
-            .offsets_m
-            .iter()
-            .copied()
-            .map(Vector3::from)
-            .collect(),
-        FormationShape::Triangle => {
-            let d = config.side_m.unwrap_or(1.0);
-            // Apex ahead on +Y_F, base behind; centroid at the centre.
-            let tri = [
-                Vector3::new(0.0, d / 3f64.sqrt(), 0.0),
-                Vector3::new(-d / 2.0, -d / (2.0 * 3f64.sqrt()), 0.0),
-                Vector3::new(d / 2.0, -d / (2.0 * 3f64.sqrt()), 0.0),
-            ];
-            (0..members).map(|i| tri[i % 3]).collect()
-        }
-    }
+    config.member_offsets_m(members)
 }
 
 /// A robot's reference: its own path, or its slot in the virtual structure.
@@ -291,10 +272,7 @@ impl Reference {
             .map(|r| Reference::Path(PathReference::from_robot(r)))
             .collect();
         if let Some(f) = &model.scenario().formation {
-            let members: Vec<usize> = f
-                .members
-                .clone()
-                .unwrap_or_else(|| (0..robots.len()).collect());
+            let members = f.member_indices(robots.len());
             let offsets = formation_offsets(f, members.len());
             let center = CenterTrajectory::from_config(&f.center, model.duration_s());
             for (slot, &i) in members.iter().enumerate() {
@@ -358,6 +336,14 @@ impl Reference {
         }
     }
 
+    /// Time the reference stops at its goal, s (0 for `hold`; a formation's centre's end).
+    pub fn end_s(&self) -> f64 {
+        match self {
+            Self::Path(p) => p.duration_s(),
+            Self::Formation { center, .. } => center.end_s(),
+        }
+    }
+
     /// Distance to the goal under which it counts as reached, m.
     pub fn goal_tolerance_m(&self) -> f64 {
         match self {
@@ -410,6 +396,7 @@ impl Reference {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scenario::FormationShape;
 
     fn line() -> PathReference {
         PathReference::from_config(

@@ -123,6 +123,7 @@ impl Observer for TrajectoryWriter {
                 reference_m: r.references_m.get(i).copied(),
                 command_n: r.commands.get(i).map(|c| c.force_n),
                 current_mps: r.robot_currents_mps.get(i).copied().unwrap_or_default(),
+                jet_thrusts_n: r.jet_thrusts_n.get(i).copied().flatten(),
             })?;
         }
         for ((j, s), obstacle) in r.obstacles.iter().enumerate().zip(model.obstacles()) {
@@ -136,6 +137,7 @@ impl Observer for TrajectoryWriter {
                 reference_m: None,
                 command_n: None,
                 current_mps: r.obstacle_currents_mps.get(j).copied().unwrap_or_default(),
+                jet_thrusts_n: None,
             })?;
         }
         Ok(Flow::Continue)

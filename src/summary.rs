@@ -174,13 +174,14 @@ impl Summary {
         for r in &s.robots {
             let _ = writeln!(
                 out,
-                "  {:<12} rmse {:.3} m  path {:.2} m  goal {}  effort {:.1} N s",
+                "  {:<12} rmse {:.3} m  path {:.2} m  goal {}  final error {:.3} m  effort {:.1} N s",
                 r.id,
                 r.tracking_rmse_m,
                 r.path_length_m,
                 r.time_to_goal_s
                     .map(|t| format!("{t:.1} s"))
-                    .unwrap_or_else(|| "not reached".to_string()),
+                    .unwrap_or_else(|| "not settled".to_string()),
+                r.final_error_m,
                 r.control_effort_ns
             );
             if r.qp.solves > 0 {
@@ -299,6 +300,14 @@ impl VariantsSummary {
             rows.push((
                 format!("{id} path m"),
                 col(&|r| format!("{:.3}", r.path_length_m)),
+            ));
+            rows.push((
+                format!("{id} final err m"),
+                col(&|r| format!("{:.3}", r.final_error_m)),
+            ));
+            rows.push((
+                format!("{id} hold path m"),
+                col(&|r| format!("{:.3}", r.hold_path_m)),
             ));
             rows.push((
                 format!("{id} goal s"),

@@ -355,7 +355,7 @@ pub fn evaluate(limits: &AssertConfig, summary: &Summary, duration_s: f64) -> Ve
             worst.map(|r| robot_worst(&r.id, r.time_to_goal_s)),
         );
         if r.outcome == Outcome::Fail && r.value.is_none() {
-            r.note = Some("the goal was never reached".to_string());
+            r.note = Some("the robot did not settle within its goal tolerance".to_string());
         }
         out.push(r);
     }

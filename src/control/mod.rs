@@ -6,6 +6,7 @@
 
 pub mod model;
 pub mod mpc;
+pub mod observer;
 mod pd;
 pub mod qp;
 pub mod vo;

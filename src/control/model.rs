@@ -70,6 +70,13 @@ impl AxisModel {
         }
     }
 
+    /// This model with a constant disturbance force `disturbance_n` (N) acting on the robot:
+    /// m v̇ = τ + d − … adds T d / m to the drift (offset-free tracking, [`super::observer`]).
+    pub fn with_disturbance(mut self, disturbance_n: f64, mass_kg: f64) -> Self {
+        self.drift_mps += self.period_s * disturbance_n / mass_kg;
+        self
+    }
+
     /// The augmented A of eq 11.
     pub fn a_matrix(&self) -> Matrix3<f64> {
         Matrix3::new(
@@ -285,7 +292,8 @@ pub struct Prediction {
 
 impl Prediction {
     /// Linearise `params` about `velocity_mps` and condense over `np`/`nc` for the first
-    /// `dims` world axes (2: x, y; 3: x, y, z), from the current state and last force.
+    /// `dims` world axes (2: x, y; 3: x, y, z), from the current state and last force, with a
+    /// constant disturbance force `disturbance_n` on the robot (zero: the paper's model).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         params: &ModelParams,
@@ -293,6 +301,7 @@ impl Prediction {
         position_m: &Vector3<f64>,
         velocity_mps: &Vector3<f64>,
         last_force_n: &Vector3<f64>,
+        disturbance_n: &Vector3<f64>,
         period_s: f64,
         np: usize,
         nc: usize,
@@ -305,7 +314,8 @@ impl Prediction {
                     params.quadratic_damping_ns2pm2[a],
                     velocity_mps[a],
                     period_s,
-                );
+                )
+                .with_disturbance(disturbance_n[a], params.mass_kg[a]);
                 let initial = AxisState {
                     position_m: position_m[a],
                     velocity_mps: velocity_mps[a],

@@ -1,10 +1,12 @@
 //! The MPC family (§3): MPC, AMPC (eq 19–22), MOAC-AMPC (eq 23–33) and RS-AMPC.
 //!
-//! Every step: linearise the controller's model about the current velocity and condense it
-//! over the horizon ([`Prediction`], eq 9–12, 15); choose the tracking weights (fixed, or
-//! adaptive from the free response's mean error, eq 20–22); build the VO half-planes of the
-//! active neighbours ([`super::vo`], eq 23–32); assemble and solve the QP ([`super::qp`],
-//! eq 13–18, 33); send τ_k = τ_{k−1} + Δτ_k. In `planar` mode the QP plans x and y, and depth
+//! Every step: update the offset-free estimate of the robot's state and of the disturbance
+//! force on it ([`super::observer`]); linearise the controller's model about the estimated
+//! velocity, with that force, and condense it over the horizon ([`Prediction`], eq 9–12, 15);
+//! choose the tracking weights (fixed, or adaptive from the free response's mean error,
+//! eq 20–22, never below `ampc_weight_floor_pm2`); build the VO half-planes of the active
+//! neighbours ([`super::vo`], eq 23–32); assemble and solve the QP ([`super::qp`], eq 13–18,
+//! 33); send τ_k = τ_{k−1} + Δτ_k. In `planar` mode the QP plans x and y, and depth
 //! is held by the PD of [`crate::scenario::ControllerConfig`] (`kp_npm[2]`, `kd_nspm[2]`); yaw
 //! is always held by that PD.
 //!
@@ -18,13 +20,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::model::{ModelParams, Prediction};
+use super::observer::{DisturbanceObserver, NeighbourFilter, ObserverNoise};
 use super::qp::{
     QpBounds, QpDump, QpProblem, QpSolution, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow,
 };
 use super::vo::{self, ActiveVo, HalfPlane};
 use super::{Command, ControlInput, ControlOutput, ControlStatus, Controller};
 use crate::math::{self, wrap_angle};
-use crate::scenario::ControllerConfig;
+use crate::model::TRUTH_OBSERVER_SIGMA;
+use crate::scenario::{AmpcWeightAxes, ControllerConfig, OffsetFree};
 
 /// Which member of the family.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,6 +78,12 @@ pub struct MpcStepInfo {
     pub weights_pm2: Vector3<f64>,
     /// Mean predicted free-response tracking error per world axis (eq 20), m.
     pub mean_error_m: Vector3<f64>,
+    /// The observer's position estimate the QP started from, m.
+    pub estimated_position_m: Vector3<f64>,
+    /// The observer's velocity estimate, m/s.
+    pub estimated_velocity_mps: Vector3<f64>,
+    /// The disturbance force in the prediction model (offset-free tracking), N.
+    pub disturbance_n: Vector3<f64>,
     /// τ_{k−1} as the QP saw it (clamped into the τ bounds), N.
     pub last_force_n: Vector3<f64>,
     /// Neighbours whose VO was active.
@@ -105,6 +115,9 @@ pub struct MpcController {
     cfg: ControllerConfig,
     params: ModelParams,
     bounds: QpBounds,
+    observer: DisturbanceObserver,
+    noise: ObserverNoise,
+    neighbours: NeighbourFilter,
     solver: QpSolver,
     qp: QpProblem,
     last_outcome: Option<Result<QpSolution, String>>,
@@ -126,6 +139,16 @@ impl MpcController {
     /// A controller of `variant` with the parameters of `config` (validated: 1 ≤ Nc ≤ Np);
     /// `seed` drives RS-AMPC's draws (mixed with `config.rs_seed_stream`).
     pub fn new(config: &ControllerConfig, variant: MpcVariant, seed: u64) -> Self {
+        let noise = ObserverNoise {
+            position_sigma_m: config
+                .observer_position_sigma_m
+                .unwrap_or(TRUTH_OBSERVER_SIGMA),
+            velocity_sigma_mps: config
+                .observer_velocity_sigma_mps
+                .unwrap_or(TRUTH_OBSERVER_SIGMA),
+            accel_sigma_mps2: config.observer_accel_sigma_mps2,
+            disturbance_sigma_n_per_sqrt_s: config.observer_disturbance_sigma_n_per_sqrt_s,
+        };
         Self {
             variant,
             cfg: config.clone(),
@@ -140,6 +163,15 @@ impl MpcController {
                 tau_min_n: config.tau_min_n,
                 tau_max_n: config.tau_max_n,
             },
+            observer: DisturbanceObserver::new(
+                config.offset_free,
+                noise,
+                config.integral_gain_npms,
+                std::array::from_fn(|a| config.tau_min_n[a].abs().max(config.tau_max_n[a].abs())),
+                config.observer_latency_steps.unwrap_or(0),
+            ),
+            noise,
+            neighbours: NeighbourFilter::default(),
             solver: QpSolver::new(SolverOptions {
                 max_iter: config.solver_max_iter,
                 reuse: config.solver_reuse,
@@ -196,6 +228,22 @@ impl MpcController {
         q_base / (1.0 + (-q_ada + self.cfg.ampc_offset).exp())
     }
 
+    /// The position weight of axis `a` (1/m²) for the mean predicted errors `mean_error_m`:
+    /// Q_base for MPC; for AMPC eq 22 on the axis's error (or, `shared_y`, on the y error for
+    /// x and y), never below the floor.
+    fn position_weight(&self, a: usize, mean_error_m: &Vector3<f64>) -> f64 {
+        let q_base = self.cfg.q_base_pm2[a];
+        if !self.variant.is_adaptive() {
+            return q_base;
+        }
+        let err = match self.cfg.ampc_weight_axes {
+            AmpcWeightAxes::SharedY if a < 2 => mean_error_m.y,
+            _ => mean_error_m[a],
+        };
+        self.adaptive_weight(q_base, err)
+            .max(self.cfg.ampc_weight_floor_pm2[a])
+    }
+
     /// The τ of the planned axes when the QP's answer cannot be used.
     fn fallback_force(&mut self, input: &ControlInput<'_>, last: &Vector3<f64>) -> Vector3<f64> {
         let dims = self.dims();
@@ -224,16 +272,14 @@ impl MpcController {
         out
     }
 
-    /// Depth hold (planar) and yaw hold: the PD of the configuration.
-    fn pd_terms(&self, input: &ControlInput<'_>) -> (f64, f64) {
+    /// Depth hold (planar) and yaw hold: the PD of the configuration, on the observer's
+    /// depth estimate `depth` = (z, v_z) when there is one.
+    fn pd_terms(&self, input: &ControlInput<'_>, depth: Option<(f64, f64)>) -> (f64, f64) {
         let r = input.reference;
-        let z_ref = r
-            .position_m
-            .first()
-            .map_or(input.robot.position_m.z, |p| p.z);
+        let (z, vz) = depth.unwrap_or((input.robot.position_m.z, input.robot.velocity_mps.z));
+        let z_ref = r.position_m.first().map_or(z, |p| p.z);
         let vz_ref = r.velocity_mps.first().map_or(0.0, |v| v.z);
-        let mut fz = self.cfg.kp_npm[2] * (z_ref - input.robot.position_m.z)
-            + self.cfg.kd_nspm[2] * (vz_ref - input.robot.velocity_mps.z);
+        let mut fz = self.cfg.kp_npm[2] * (z_ref - z) + self.cfg.kd_nspm[2] * (vz_ref - vz);
         if self.cfg.feedforward {
             fz += self.params.linear_damping_nspm[2] * vz_ref
                 + self.params.quadratic_damping_ns2pm2[2] * vz_ref.abs() * vz_ref;
@@ -257,7 +303,11 @@ impl MpcController {
         solve_us: Option<f64>,
         qp_failed: bool,
     ) -> ControlOutput {
-        let (fz, tz) = self.pd_terms(input);
+        let depth = self
+            .info
+            .as_ref()
+            .map(|i| (i.estimated_position_m.z, i.estimated_velocity_mps.z));
+        let (fz, tz) = self.pd_terms(input, depth);
         let mut force = planned;
         if self.cfg.planar {
             force.z = fz;
@@ -398,19 +448,29 @@ impl Controller for MpcController {
             );
         }
         let robot = input.robot;
-        let pred = Prediction::new(
+        let reference = input.reference;
+        let estimate = self.observer.update(
             &self.params,
             dims,
             &robot.position_m,
             &robot.velocity_mps,
             &last,
+            reference.position_m.first().unwrap_or(&robot.position_m),
+            input.period_s,
+        );
+        let pred = Prediction::new(
+            &self.params,
+            dims,
+            &estimate.position_m,
+            &estimate.velocity_mps,
+            &last,
+            &estimate.disturbance_n,
             input.period_s,
             np,
             nc,
         );
 
         // Reference at k+1..=k+Np (sample 0 is now), a short one padded with its last sample.
-        let reference = input.reference;
         let sample = |v: &[Vector3<f64>], j: usize| -> Vector3<f64> {
             v.get(j)
                 .or(v.last())
@@ -424,21 +484,18 @@ impl Controller for MpcController {
 
         // Weights: MPC fixed; AMPC from the free response's mean error (eq 20–22).
         let mut mean_error = Vector3::zeros();
-        let mut q = [0.0; 3];
         for (a, ax) in pred.axes.iter().enumerate() {
-            let err: f64 = ax
+            mean_error[a] = ax
                 .free_position_m
                 .iter()
                 .zip(&ref_p)
                 .map(|(p, r)| p - r[a])
                 .sum::<f64>()
                 / np as f64;
-            mean_error[a] = err;
-            q[a] = if self.variant.is_adaptive() {
-                self.adaptive_weight(self.cfg.q_base_pm2[a], err)
-            } else {
-                self.cfg.q_base_pm2[a]
-            };
+        }
+        let mut q = [0.0; 3];
+        for (a, w) in q.iter_mut().enumerate().take(dims) {
+            *w = self.position_weight(a, &mean_error);
         }
         let weights = QpWeights {
             q_position_pm2: q,
@@ -450,20 +507,43 @@ impl Controller for MpcController {
 
         // VO rows (eq 23–32).
         let (active, vo_rows, escape) = if self.variant.avoids() {
+            let neighbours = if self.cfg.offset_free == OffsetFree::Observer {
+                self.neighbours.update(
+                    input.neighbours,
+                    &self.noise,
+                    self.cfg.observer_neighbour_accel_sigma_mps2,
+                    input.period_s,
+                )
+            } else {
+                input.neighbours.to_vec()
+            };
             let active = vo::active_vos(
-                &robot.position_m,
+                &estimate.position_m,
                 input.avoidance_radius_m,
-                input.neighbours,
-                self.cfg.vo_threshold_m,
-                self.cfg.vo_threshold_measure,
-                self.cfg.vo_margin_m,
-                self.cfg.planar,
+                &neighbours,
+                &vo::Selection {
+                    threshold_m: self.cfg.vo_threshold_m,
+                    measure: self.cfg.vo_threshold_measure,
+                    margin_m: self.cfg.vo_margin_m,
+                    planar: self.cfg.planar,
+                    robots: self.cfg.vo_avoid_robots,
+                    time_horizon_s: (self.cfg.vo_time_horizon_s > 0.0)
+                        .then_some(self.cfg.vo_time_horizon_s),
+                },
             );
-            let v_now = vo::flatten(robot.velocity_mps, self.cfg.planar);
+            let v_now = vo::flatten(estimate.velocity_mps, self.cfg.planar);
             let (planes, escape) = self.half_planes(&v_now, &active);
             let rows: Vec<VoRow> = planes
                 .iter()
-                .map(|p| vo::to_row(p, &pred, &self.bounds, self.cfg.vo_escape_authority))
+                .map(|p| {
+                    vo::to_row(
+                        p,
+                        &pred,
+                        &self.bounds,
+                        self.cfg.vo_escape_authority,
+                        self.cfg.vo_form,
+                    )
+                })
                 .collect();
             (active, rows, escape)
         } else {
@@ -485,6 +565,9 @@ impl Controller for MpcController {
         let mut info = MpcStepInfo {
             weights_pm2: Vector3::new(q[0], q[1], q[2]),
             mean_error_m: mean_error,
+            estimated_position_m: estimate.position_m,
+            estimated_velocity_mps: estimate.velocity_mps,
+            disturbance_n: estimate.disturbance_n,
             last_force_n: last,
             active_neighbours: active.iter().map(|a| a.neighbour).collect(),
             vo_rows,

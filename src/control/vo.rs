@@ -21,6 +21,14 @@
 //! more than a fraction of what the Δτ and τ bounds can reach by step j ([`to_row`]): with one
 //! slack ε for all rows (eq 13) an unreachable first row would otherwise set ε and loosen every
 //! later row by as much, and the constraint would stop pushing.
+//!
+//! That is the `absolute` form. The paper writes the constraint incrementally (eq 23, 28–32,
+//! `vo_form = "incremental"`): (v_{k+1} − (v_k + δv_k))·n < 0, each predicted velocity against
+//! the one before it. With our outward normal the first row is n·v_{k+1} ≥ n·(v_k + u) (u the
+//! escape increment: zero outside the cone, so the robot may not lose what it has along n; from
+//! inside, n·(v_k + u) = n·v_obs, the boundary) and every later row n·v_{k+j} ≥ n·v_{k+j−1}
+//! (δv = 0 after the first step: the paper does not say, and any other choice would keep
+//! accelerating along n). The first row is capped by reachability as above.
 
 use nalgebra::Vector3;
 use rand::Rng;
@@ -29,7 +37,7 @@ use rand_chacha::ChaCha8Rng;
 use super::model::Prediction;
 use super::qp::{QpBounds, VoRow};
 use super::BodyEstimate;
-pub use crate::scenario::VoThresholdMeasure;
+pub use crate::scenario::{VoForm, VoThresholdMeasure};
 
 /// Where the robot stands with respect to one neighbour's VO.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,6 +66,10 @@ pub struct VoCone {
     pub distance_m: f64,
     /// Combined radius r, m.
     pub radius_m: f64,
+    /// Truncation: only collisions within this time count (`None`: the paper's infinite
+    /// cone), s. The truncated cone is cut at the ball of radius r/τ about p/τ (ORCA's cap):
+    /// relative velocities slower than (d − r)/τ towards the neighbour are allowed.
+    pub time_horizon_s: Option<f64>,
 }
 
 /// The cone boundary nearest a relative velocity.
@@ -116,6 +128,15 @@ pub fn starboard(axis: &Vector3<f64>) -> Vector3<f64> {
 /// The VO geometry of a neighbour at `relative_position_m` (neighbour − robot) with combined
 /// radius `radius_m`.
 pub fn geometry(relative_position_m: &Vector3<f64>, radius_m: f64) -> VoGeometry {
+    truncated_geometry(relative_position_m, radius_m, None)
+}
+
+/// [`geometry`] with the cone truncated at `time_horizon_s` (see [`VoCone::time_horizon_s`]).
+pub fn truncated_geometry(
+    relative_position_m: &Vector3<f64>,
+    radius_m: f64,
+    time_horizon_s: Option<f64>,
+) -> VoGeometry {
     let d = relative_position_m.norm();
     if d <= radius_m || d < 1e-12 {
         let away = if d > 1e-12 {
@@ -135,15 +156,58 @@ pub fn geometry(relative_position_m: &Vector3<f64>, radius_m: f64) -> VoGeometry
             half_angle_rad: (radius_m / d).asin(),
             distance_m: d,
             radius_m,
+            time_horizon_s: time_horizon_s.filter(|t| t.is_finite() && *t > 0.0),
         })
     }
 }
 
 impl VoCone {
-    /// True when `v_rel` is strictly inside the cone (the zero vector is not).
+    /// True when `v_rel` is strictly inside the cone (the zero vector is not), or, truncated,
+    /// inside it and not short of the cap.
     pub fn contains(&self, v_rel: &Vector3<f64>) -> bool {
         let n = v_rel.norm();
-        n > 1e-12 && v_rel.dot(&self.axis) > n * self.half_angle_rad.cos()
+        let in_cone = n > 1e-12 && v_rel.dot(&self.axis) > n * self.half_angle_rad.cos();
+        match self.cap(v_rel) {
+            Some((w, _)) => in_cone && w.norm() < self.radius_m / self.horizon(),
+            None => in_cone,
+        }
+    }
+
+    fn horizon(&self) -> f64 {
+        self.time_horizon_s.unwrap_or(f64::INFINITY)
+    }
+
+    /// For a truncated cone, when the boundary nearest `v_rel` is the cap: w = v_rel − p/τ
+    /// and the cap's outward unit normal at the nearest point (RVO2's test:
+    /// w·p < 0 and (w·p)² > r² |w|²).
+    fn cap(&self, v_rel: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let tau = self.time_horizon_s?;
+        let p = self.axis * self.distance_m;
+        let w = v_rel - p / tau;
+        let wp = w.dot(&p);
+        if wp < 0.0 && wp * wp > self.radius_m.powi(2) * w.norm_squared() {
+            let n = if w.norm() > 1e-12 {
+                w.normalize()
+            } else {
+                -self.axis
+            };
+            Some((w, n))
+        } else {
+            None
+        }
+    }
+
+    /// The half-plane n·v_rel ≥ bound that keeps `v_rel` out of the cone: the nearest leg's
+    /// (through the apex, bound 0) or, truncated, the cap's tangent (bound n·p/τ + r/τ).
+    pub fn escape_half_plane(&self, v_rel: &Vector3<f64>) -> (Vector3<f64>, f64) {
+        match self.cap(v_rel) {
+            Some((_, n)) => {
+                let tau = self.horizon();
+                let p = self.axis * self.distance_m;
+                (n, n.dot(&p) / tau + self.radius_m / tau)
+            }
+            None => (self.nearest_boundary(v_rel).normal, 0.0),
+        }
     }
 
     /// The boundary nearest `v_rel`, in the plane of the axis and `v_rel`.
@@ -194,10 +258,10 @@ impl VoGeometry {
     ) -> HalfPlane {
         match self {
             VoGeometry::Cone(c) => {
-                let n = c.nearest_boundary(v_rel).normal;
+                let (n, rel_bound) = c.escape_half_plane(v_rel);
                 HalfPlane {
                     normal: n,
-                    bound_mps: n.dot(v_obs),
+                    bound_mps: n.dot(v_obs) + rel_bound,
                 }
             }
             VoGeometry::Inside { away, .. } => HalfPlane {
@@ -208,40 +272,56 @@ impl VoGeometry {
     }
 }
 
-/// The active VOs: every neighbour within `threshold_m` of the robot, the distance measured as
-/// `measure` says (by default the clearance: centre distance minus both avoidance radii), each
-/// with its cone of radius r = `robot_radius_m` + its radius + `margin_m`. In the plane
-/// (`planar`) z is ignored.
+/// Which neighbours have an active VO.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Selection {
+    /// Distance under which a neighbour's VO is active, m.
+    pub threshold_m: f64,
+    /// What the distance is: the clearance (default) or the centre distance.
+    pub measure: VoThresholdMeasure,
+    /// Margin added to the combined radius, m.
+    pub margin_m: f64,
+    /// Ignore z (plan in the plane).
+    pub planar: bool,
+    /// Include the other robots (member avoidance); false: obstacles only.
+    pub robots: bool,
+    /// Truncate the cones at this time horizon, s (`None`: the paper's infinite cones).
+    pub time_horizon_s: Option<f64>,
+}
+
+/// The active VOs: every neighbour within `selection.threshold_m` of the robot, the distance
+/// measured as `selection.measure` says (by default the clearance: centre distance minus both
+/// avoidance radii), each with its cone of radius r = `robot_radius_m` + its radius + margin.
+/// In the plane z is ignored; other robots are skipped unless `selection.robots`.
 pub fn active_vos(
     robot_position_m: &Vector3<f64>,
     robot_radius_m: f64,
     neighbours: &[BodyEstimate],
-    threshold_m: f64,
-    measure: VoThresholdMeasure,
-    margin_m: f64,
-    planar: bool,
+    selection: &Selection,
 ) -> Vec<ActiveVo> {
+    let planar = selection.planar;
     neighbours
         .iter()
         .enumerate()
+        .filter(|(_, nb)| selection.robots || !nb.is_robot)
         .filter_map(|(i, nb)| {
             let rel = flatten(nb.position_m - robot_position_m, planar);
             let ok = rel.iter().all(|v| v.is_finite())
                 && nb.velocity_mps.iter().all(|v| v.is_finite())
                 && nb.avoidance_radius_m.is_finite();
-            let distance_m = match measure {
+            let distance_m = match selection.measure {
                 VoThresholdMeasure::Centre => rel.norm(),
                 VoThresholdMeasure::Clearance => {
                     rel.norm() - robot_radius_m - nb.avoidance_radius_m
                 }
             };
-            if !ok || distance_m >= threshold_m {
+            if !ok || distance_m >= selection.threshold_m {
                 return None;
             }
-            let r = robot_radius_m + nb.avoidance_radius_m + margin_m;
+            let r = robot_radius_m + nb.avoidance_radius_m + selection.margin_m;
             Some(ActiveVo {
                 neighbour: i,
-                geometry: geometry(&rel, r),
+                geometry: truncated_geometry(&rel, r, selection.time_horizon_s),
                 velocity_mps: flatten(nb.velocity_mps, planar),
             })
         })
@@ -292,18 +372,23 @@ pub fn draw_escape(
     None
 }
 
-/// The QP row of `plane` over the horizon: β_j = min(bound, n·v_free,j + authority ·
-/// (max reachable n·v_j − n·v_free,j)), never below the free response's own n·v_free,j
-/// when that already satisfies the bound (eq 30–32 with reachable demands, see the module doc).
+/// The QP row of `plane` over the horizon in `form`.
+///
+/// `absolute`: β_j = min(bound, n·v_free,j + authority · (max reachable n·v_j − n·v_free,j)),
+/// never below the free response's own n·v_free,j when that already satisfies the bound
+/// (eq 30–32 with reachable demands, see the module doc). `incremental` (eq 28–32): row 1 is
+/// n·v_{k+1} ≥ max(bound, n·v_k) with the same cap, rows j ≥ 2 are n·(v_{k+j} − v_{k+j−1}) ≥ 0.
 pub fn to_row(
     plane: &HalfPlane,
     prediction: &Prediction,
     bounds: &QpBounds,
     authority: f64,
+    form: VoForm,
 ) -> VoRow {
     let np = prediction.np();
     let mut free = vec![0.0; np];
     let mut reach = vec![0.0; np];
+    let mut now = 0.0;
     for (a, ax) in prediction.axes.iter().enumerate() {
         let n_a = plane.normal[a];
         let (lo, hi) = ax.reachable_velocity(
@@ -312,20 +397,35 @@ pub fn to_row(
             bounds.tau_min_n[a],
             bounds.tau_max_n[a],
         );
+        now += n_a * ax.initial.velocity_mps;
         for j in 0..np {
             free[j] += n_a * ax.free_velocity_mps[j];
             reach[j] += n_a * if n_a >= 0.0 { hi[j] } else { lo[j] };
         }
     }
-    let bound_mps = (0..np)
-        .map(|j| {
-            let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
-            plane.bound_mps.min(demand)
-        })
-        .collect();
+    let capped = |j: usize, bound: f64| {
+        let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
+        bound.min(demand)
+    };
+    let (bound_mps, incremental) = match form {
+        VoForm::Absolute => ((0..np).map(|j| capped(j, plane.bound_mps)).collect(), false),
+        VoForm::Incremental => (
+            (0..np)
+                .map(|j| {
+                    if j == 0 {
+                        capped(0, plane.bound_mps.max(now))
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+            true,
+        ),
+    };
     VoRow {
         normal: plane.normal,
         bound_mps,
+        incremental,
     }
 }
 
@@ -350,6 +450,27 @@ mod tests {
     }
 
     #[test]
+    fn a_truncated_cone_lets_a_robot_creep_towards_a_neighbour_at_rest() {
+        // Both at rest 0.86 m apart, r = 0.65: the infinite cone forbids any approach, the
+        // one truncated at 10 s allows up to (d − r)/τ = 0.021 m/s along the axis.
+        let rel = Vector3::new(0.86, 0.0, 0.0);
+        let VoGeometry::Cone(inf) = geometry(&rel, 0.65) else {
+            panic!("expected a cone")
+        };
+        let VoGeometry::Cone(cut) = truncated_geometry(&rel, 0.65, Some(10.0)) else {
+            panic!("expected a cone")
+        };
+        let slow = Vector3::new(0.015, 0.0, 0.0);
+        assert!(inf.contains(&slow) && !cut.contains(&slow));
+        assert!(cut.contains(&Vector3::new(0.05, 0.0, 0.0)));
+        let g = VoGeometry::Cone(cut);
+        let hp = g.nearest_half_plane(&Vector3::zeros(), &Vector3::zeros(), 0.05);
+        // −x̂·v ≥ −0.021: the approach speed is capped, not forbidden.
+        assert!((hp.normal + Vector3::x()).norm() < 1e-12);
+        assert!((hp.bound_mps + 0.021).abs() < 1e-12);
+    }
+
+    #[test]
     fn inside_pushes_away() {
         let g = geometry(&Vector3::new(0.3, 0.4, 0.0), 0.6);
         let VoGeometry::Inside { away, .. } = g else {
@@ -369,29 +490,44 @@ mod tests {
             is_robot: false,
         };
         let list = [nb(1.0), nb(1.3), nb(0.5)];
-        let act = active_vos(
-            &Vector3::zeros(),
-            0.3,
-            &list,
-            1.2,
-            VoThresholdMeasure::Centre,
-            0.05,
-            true,
-        );
+        let mut sel = Selection {
+            threshold_m: 1.2,
+            measure: VoThresholdMeasure::Centre,
+            margin_m: 0.05,
+            planar: true,
+            robots: true,
+            time_horizon_s: None,
+        };
+        let act = active_vos(&Vector3::zeros(), 0.3, &list, &sel);
         assert_eq!(
             act.iter().map(|a| a.neighbour).collect::<Vec<_>>(),
             vec![0, 2]
         );
         // In 3-D the 3 m depth difference puts them all beyond the threshold.
-        assert!(active_vos(
-            &Vector3::zeros(),
-            0.3,
-            &list,
-            1.2,
-            VoThresholdMeasure::Centre,
-            0.05,
-            false
-        )
-        .is_empty());
+        sel.planar = false;
+        assert!(active_vos(&Vector3::zeros(), 0.3, &list, &sel).is_empty());
+    }
+
+    #[test]
+    fn member_avoidance_can_be_switched_off() {
+        let nb = |x: f64, is_robot: bool| BodyEstimate {
+            position_m: Vector3::new(x, 0.0, 0.0),
+            velocity_mps: Vector3::zeros(),
+            avoidance_radius_m: 0.3,
+            is_robot,
+        };
+        let list = [nb(1.0, true), nb(-1.0, false)];
+        let mut sel = Selection {
+            threshold_m: 1.2,
+            measure: VoThresholdMeasure::Clearance,
+            margin_m: 0.05,
+            planar: true,
+            robots: true,
+            time_horizon_s: None,
+        };
+        assert_eq!(active_vos(&Vector3::zeros(), 0.3, &list, &sel).len(), 2);
+        sel.robots = false;
+        let act = active_vos(&Vector3::zeros(), 0.3, &list, &sel);
+        assert_eq!(act.iter().map(|a| a.neighbour).collect::<Vec<_>>(), vec![1]);
     }
 }

@@ -19,16 +19,21 @@ use nalgebra::Vector3;
 use sha2::{Digest, Sha256};
 
 use crate::scenario::{
-    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ControllerConfig,
-    CurrentsConfig, IssueOrigin, ObstacleShape, Override, PathConfig, PlantConfig, PoolBounds,
-    ReferenceConfig, Scenario, ScenarioError, ScenarioIssue, SensingConfig, SensingMode,
-    VariantConfig,
+    load_scenario_str_with_warnings, load_scenario_with_warnings, resolved_toml, ActuationConfig,
+    ControllerConfig, CurrentsConfig, IssueOrigin, ObstacleShape, Override, PathConfig,
+    PlantConfig, PoolBounds, ReferenceConfig, Scenario, ScenarioError, ScenarioIssue,
+    SensingConfig, SensingMode, Severity, VariantConfig,
 };
 
 /// Height of a cylinder obstacle whose `height_m` is not given, m (documented on the field).
 pub const DEFAULT_CYLINDER_HEIGHT_M: f64 = 0.3;
 /// Goal tolerance of a reference that gives none, m (documented on the field).
 pub const DEFAULT_GOAL_TOLERANCE_M: f64 = 0.05;
+/// Measurement noise the MPC's observer assumes of ground truth (position m, velocity m/s):
+/// tiny, so that it passes the truth through (a zero would make its filter singular).
+pub const TRUTH_OBSERVER_SIGMA: f64 = 1e-4;
+/// Velocity noise the MPC's observer assumes of the camera loop's filtered estimates, m/s.
+pub const CAMERA_OBSERVER_VELOCITY_SIGMA_MPS: f64 = 0.01;
 
 /// A robot as the run sees it: id, start, plant, actuation and reference, defaults resolved.
 #[derive(Debug, Clone, PartialEq)]
@@ -107,6 +112,8 @@ pub struct Model {
 #[derive(Debug)]
 struct Inner {
     scenario: Scenario,
+    controller: ControllerConfig,
+    warnings: Vec<ScenarioIssue>,
     source: String,
     resolved_toml: String,
     hash: String,
@@ -138,6 +145,7 @@ impl Model {
             .map(|(p, v)| {
                 Override::new(p, v).map_err(|message| ScenarioError::Invalid {
                     issues: vec![ScenarioIssue {
+                        severity: Severity::Error,
                         origin: IssueOrigin::Set {
                             arg: format!("{p}={v}"),
                         },
@@ -152,8 +160,12 @@ impl Model {
 
     /// Load the scenario file at `path` with parsed `--set` overrides and compile it.
     pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Model, ScenarioError> {
-        let scenario = load_scenario(path, overrides)?;
-        Ok(Self::compile(scenario, path.display().to_string()))
+        let (scenario, warnings) = load_scenario_with_warnings(path, overrides)?;
+        Ok(Self::compile(
+            scenario,
+            path.display().to_string(),
+            warnings,
+        ))
     }
 
     /// Load scenario TOML `text` (`file` names it in messages) with `overrides` and compile it.
@@ -162,8 +174,8 @@ impl Model {
         file: &str,
         overrides: &[Override],
     ) -> Result<Model, ScenarioError> {
-        let scenario = load_scenario_str(text, file, overrides)?;
-        Ok(Self::compile(scenario, file.to_string()))
+        let (scenario, warnings) = load_scenario_str_with_warnings(text, file, overrides)?;
+        Ok(Self::compile(scenario, file.to_string(), warnings))
     }
 
     /// Validate a scenario built in code and compile it. Its problems are located in its
@@ -171,6 +183,7 @@ impl Model {
     pub fn from_scenario(scenario: Scenario, source: &str) -> Result<Model, ScenarioError> {
         let text = resolved_toml(&scenario).map_err(|e| ScenarioError::Invalid {
             issues: vec![ScenarioIssue {
+                severity: Severity::Error,
                 origin: IssueOrigin::Set {
                     arg: source.to_string(),
                 },
@@ -181,8 +194,8 @@ impl Model {
         Self::from_toml(&text, source, &[])
     }
 
-    /// Compile a scenario the loader has validated.
-    fn compile(scenario: Scenario, source: String) -> Model {
+    /// Compile a scenario the loader has validated, with its located `warnings`.
+    fn compile(scenario: Scenario, source: String, warnings: Vec<ScenarioIssue>) -> Model {
         let palette = &scenario.sensing.tracker.marker_palette_rgb;
         let robots = scenario
             .robots
@@ -226,6 +239,11 @@ impl Model {
             .collect();
         let pool = scenario.pool.bounds();
         let camera = CameraModel::nominal(&scenario.sensing.camera, pool.as_ref());
+        let controller = resolve_controller(
+            &scenario.controller,
+            &scenario.sensing,
+            scenario.control_period_s,
+        );
         // A validated scenario always serialises; an empty text only weakens the hash.
         let resolved_toml = resolved_toml(&scenario).unwrap_or_default();
         let hash = Sha256::digest(resolved_toml.as_bytes())
@@ -243,6 +261,8 @@ impl Model {
                 resolved_toml,
                 hash,
                 source,
+                controller,
+                warnings,
                 scenario,
             }),
         }
@@ -251,6 +271,12 @@ impl Model {
     /// The resolved scenario this model was compiled from (what `scenario.toml` holds).
     pub fn scenario(&self) -> &Scenario {
         &self.inner.scenario
+    }
+
+    /// The scenario's located warnings ([`Severity::Warning`]): what runs, but probably not as
+    /// meant (a camera that misses part of the pool, formation members inside the VO threshold).
+    pub fn warnings(&self) -> &[ScenarioIssue] {
+        &self.inner.warnings
     }
 
     /// Where the scenario came from (its file, as given to the loader).
@@ -313,9 +339,10 @@ impl Model {
         self.inner.scenario.sensing.mode
     }
 
-    /// The controller configuration every robot's built-in controller uses.
+    /// The controller configuration every robot's built-in controller uses, with what the
+    /// file leaves open resolved (the observer's measurement noise, from the sensing mode).
     pub fn controller(&self) -> &ControllerConfig {
-        &self.inner.scenario.controller
+        &self.inner.controller
     }
 
     /// The disturbance currents.
@@ -361,7 +388,18 @@ impl Model {
     /// Variant `v`: this scenario with `v.set` applied, validated and compiled, without variants.
     pub fn variant(&self, v: &VariantConfig) -> Result<Model, ScenarioError> {
         let scenario = self.inner.scenario.variant(v)?;
-        Ok(Self::compile(scenario, self.inner.source.clone()))
+        let warnings = crate::scenario::warnings(&scenario)
+            .into_iter()
+            .map(|issue| ScenarioIssue {
+                severity: Severity::Warning,
+                origin: IssueOrigin::Set {
+                    arg: format!("variants `{}`", v.name),
+                },
+                field: issue.path,
+                message: issue.message,
+            })
+            .collect();
+        Ok(Self::compile(scenario, self.inner.source.clone(), warnings))
     }
 
     /// This model with another seed (everything else the same).
@@ -374,5 +412,42 @@ impl Model {
         let mut scenario = self.inner.scenario.clone();
         edit(&mut scenario);
         Self::from_scenario(scenario, &self.inner.source)
+    }
+}
+
+/// `config` with the observer's measurement noise taken from `sensing` where the file gives none:
+/// ground truth is trusted, `noisy` readings carry their configured noise, the camera loop's
+/// estimates the filter's fix noise.
+fn resolve_controller(
+    config: &ControllerConfig,
+    sensing: &SensingConfig,
+    period_s: f64,
+) -> ControllerConfig {
+    let (position_sigma_m, velocity_sigma_mps) = match sensing.mode {
+        SensingMode::Truth => (TRUTH_OBSERVER_SIGMA, TRUTH_OBSERVER_SIGMA),
+        SensingMode::Noisy => (
+            sensing.noise.position_sigma_m.max(TRUTH_OBSERVER_SIGMA),
+            sensing.noise.velocity_sigma_mps.max(TRUTH_OBSERVER_SIGMA),
+        ),
+        SensingMode::Camera => (
+            sensing.filter.position_sigma_m.max(TRUTH_OBSERVER_SIGMA),
+            CAMERA_OBSERVER_VELOCITY_SIGMA_MPS,
+        ),
+    };
+    let latency_steps = match sensing.mode {
+        SensingMode::Noisy => (sensing.noise.latency_s / period_s).round().max(0.0) as usize,
+        _ => 0,
+    };
+    ControllerConfig {
+        observer_latency_steps: Some(config.observer_latency_steps.unwrap_or(latency_steps)),
+        observer_position_sigma_m: Some(
+            config.observer_position_sigma_m.unwrap_or(position_sigma_m),
+        ),
+        observer_velocity_sigma_mps: Some(
+            config
+                .observer_velocity_sigma_mps
+                .unwrap_or(velocity_sigma_mps),
+        ),
+        ..config.clone()
     }
 }

@@ -10,7 +10,7 @@ mod tracker;
 mod trajectory;
 
 pub use tracker::{read_tracker, TrackerRow, TrackerStatus, TRACKER_HEADER};
-pub use trajectory::{read_trajectory, RowKind, TrajectoryRow, TRAJECTORY_HEADER};
+pub use trajectory::{read_trajectory, RowKind, TrajectoryRow, JET_COUNT, TRAJECTORY_HEADER};
 
 use std::fs::{self, File};
 use std::io::{BufWriter, Write};

@@ -4,11 +4,15 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{parse_f64, parse_vec, read_csv, vec_fields, CsvRow, OutputError};
+use super::{fixed, parse_f64, parse_vec, read_csv, vec_fields, CsvRow, OutputError};
 
 /// The header of `trajectory.csv`.
 pub const TRAJECTORY_HEADER: &str = "t_s,id,kind,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps,yaw_rad,\
-ref_x_m,ref_y_m,ref_z_m,fx_n,fy_n,fz_n,current_x_mps,current_y_mps,current_z_mps";
+ref_x_m,ref_y_m,ref_z_m,fx_n,fy_n,fz_n,current_x_mps,current_y_mps,current_z_mps,\
+jet0_n,jet1_n,jet2_n,jet3_n";
+
+/// Jets of an `x_jets` drive, as `trajectory.csv` lists them.
+pub const JET_COUNT: usize = 4;
 
 /// What kind of body a row is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,11 +65,14 @@ pub struct TrajectoryRow {
     pub command_n: Option<Vector3<f64>>,
     /// Water velocity at the body, m/s.
     pub current_mps: Vector3<f64>,
+    /// The four jets' thrusts (robots with `x_jets` actuation; jet k at body angle
+    /// 45° + 90° k), after their lag, at `t_s`, N.
+    pub jet_thrusts_n: Option<[f64; JET_COUNT]>,
 }
 
 impl CsvRow for TrajectoryRow {
     fn fields(&self) -> Vec<String> {
-        let mut out = Vec::with_capacity(19);
+        let mut out = Vec::with_capacity(23);
         out.push(format!("{:.4}", self.t_s));
         out.push(self.id.clone());
         out.push(self.kind.as_str().to_string());
@@ -75,6 +82,10 @@ impl CsvRow for TrajectoryRow {
         vec_fields(&mut out, self.reference_m, 6);
         vec_fields(&mut out, self.command_n, 6);
         vec_fields(&mut out, Some(self.current_mps), 6);
+        match self.jet_thrusts_n {
+            Some(jets) => out.extend(jets.iter().map(|j| fixed(*j, 6))),
+            None => out.extend(std::iter::repeat_n(String::new(), JET_COUNT)),
+        }
         out
     }
 }
@@ -97,6 +108,7 @@ impl TrajectoryRow {
             reference_m: parse_vec(record, 10, "reference")?,
             command_n: parse_vec(record, 13, "force")?,
             current_mps: required(parse_vec(record, 16, "current")?, "current")?,
+            jet_thrusts_n: parse_jets(record, 19)?,
         })
     }
 
@@ -104,6 +116,18 @@ impl TrajectoryRow {
     pub fn t_ns(&self) -> u64 {
         (self.t_s * 1e9).round() as u64
     }
+}
+
+/// The jets' thrusts in fields `k..k + 4`, or none when all are empty.
+fn parse_jets(record: &csv::StringRecord, k: usize) -> Result<Option<[f64; JET_COUNT]>, String> {
+    if (k..k + JET_COUNT).all(|i| record.get(i).is_none_or(|c| c.trim().is_empty())) {
+        return Ok(None);
+    }
+    let mut jets = [0.0; JET_COUNT];
+    for (n, jet) in jets.iter_mut().enumerate() {
+        *jet = parse_f64(record, k + n, "jet thrust")?;
+    }
+    Ok(Some(jets))
 }
 
 /// Read a `trajectory.csv`.
@@ -131,6 +155,7 @@ mod tests {
             reference_m: None,
             command_n: Some(Vector3::new(0.5, 0.0, 0.0)),
             current_mps: Vector3::zeros(),
+            jet_thrusts_n: Some([1.7, 1.9, 1.5, 1.7]),
         };
         w.row(&row).unwrap();
         assert!(!path.exists());
@@ -144,5 +169,6 @@ mod tests {
         assert_eq!(back[0].position_m.y.to_bits(), 0.0f64.to_bits());
         assert_eq!(back[0].reference_m, None);
         assert_eq!(back[0].command_n, Some(Vector3::new(0.5, 0.0, 0.0)));
+        assert_eq!(back[0].jet_thrusts_n, Some([1.7, 1.9, 1.5, 1.7]));
     }
 }

@@ -26,6 +26,8 @@ pub struct Sample {
     pub force_n: Option<Vector3<f64>>,
     /// Water velocity at the body, m/s.
     pub current_mps: Vector3<f64>,
+    /// The jets' thrusts (`x_jets` robots), N.
+    pub jet_thrusts_n: Option<[f64; 4]>,
 }
 
 /// All samples of one body, in time order.
@@ -118,6 +120,7 @@ impl RunData {
                     reference_m: row.reference_m,
                     force_n: row.command_n,
                     current_mps: row.current_mps,
+                    jet_thrusts_n: row.jet_thrusts_n,
                 });
             }
         }

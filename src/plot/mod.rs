@@ -210,6 +210,15 @@ fn plot_single(data: &RunData) -> Result<(Vec<PathBuf>, Vec<Written>), PlotError
     }
     if data
         .robots()
+        .any(|t| t.samples.iter().any(|s| s.jet_thrusts_n.is_some()))
+    {
+        written.push(render(&figures::Jets { data }, &plots)?);
+    }
+    if figures::has_depth_motion(data) {
+        written.push(render(&figures::Perspective { data }, &plots)?);
+    }
+    if data
+        .robots()
         .any(|t| t.samples.iter().any(|s| s.reference_m.is_some()))
     {
         written.push(render(&figures::Tracking { data }, &plots)?);

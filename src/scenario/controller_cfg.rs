@@ -34,6 +34,48 @@ pub enum VoThresholdMeasure {
     Centre,
 }
 
+/// How the MPC family removes the steady offset a current (or any unmodelled force) leaves
+/// (see `control::observer`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OffsetFree {
+    /// A Kalman filter on position, velocity and a disturbance force in the prediction model
+    /// (default): rejects steady currents, filters noisy estimates, does not wind up in dodges.
+    #[default]
+    Observer,
+    /// Integral action: the disturbance force integrates the position error.
+    Integral,
+    /// None: the paper's model as it is.
+    Off,
+}
+
+/// Which tracking errors set AMPC's adaptive weights (eq 20–22).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AmpcWeightAxes {
+    /// Each axis from its own mean error (default).
+    #[default]
+    PerAxis,
+    /// One weight for x and y, from the y error: §3.1's "the weights in the X direction and the
+    /// Y direction are equal … adjusts the weight matrix according to the errors in the Y
+    /// direction" (z, when planned, keeps its own).
+    SharedY,
+}
+
+/// How MOAC's velocity constraint is posed over the horizon (eq 23–32).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VoForm {
+    /// On every predicted velocity: n·(v_{k+j} − v_obs) ≥ 0, each row capped at what the
+    /// bounds can reach (default; see `control::vo`).
+    #[default]
+    Absolute,
+    /// The paper's incremental form (eq 23, 28–32): the first predicted velocity gains the
+    /// escape increment over the current one, n·v_{k+1} ≥ n·(v_k + u), and every later one
+    /// keeps what the previous had, n·v_{k+j} ≥ n·v_{k+j−1}.
+    Incremental,
+}
+
 /// Which controller every robot runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -90,9 +132,11 @@ pub struct ControllerConfig {
     pub nc: usize,
     /// MPC: base position-tracking weight Q per world axis, 1/m² (10, 10, 10) (eq 14).
     pub q_base_pm2: [f64; 3],
-    /// MPC: velocity-tracking weight per world axis, s²/m² (0, 0, 0: the paper tracks position only).
+    /// MPC: velocity-tracking weight per world axis, s²/m² (15, 15, 15). The paper tracks
+    /// position only (0); without this damping the model's missing added mass (SPEC §2) makes
+    /// every stop overshoot and ring (see `control::mpc`).
     pub q_velocity_s2pm2: [f64; 3],
-    /// MPC: weight R of the force increments Δτ per world axis, 1/N² (2, 2, 2) (eq 14).
+    /// MPC: weight R of the force increments Δτ per world axis, 1/N² (1, 1, 1) (eq 14).
     pub r_dtau_pn2: [f64; 3],
     /// MPC: quadratic penalty Λ of the slack ε, s²/m² (1e4) (eq 13–14).
     pub slack_quadratic_s2pm2: f64,
@@ -108,10 +152,39 @@ pub struct ControllerConfig {
     pub tau_min_n: [f64; 3],
     /// MPC: upper bound of τ per world axis, N (1.5 each).
     pub tau_max_n: [f64; 3],
-    /// AMPC: gain K_ada from the mean predicted error to Q_ada, 1/m (10) (eq 21).
+    /// AMPC: gain K_ada from the mean predicted error to Q_ada, 1/m (1000: the paper's
+    /// K_ada = 10 per centimetre, its errors being in cm) (eq 21).
     pub k_ada_pm: f64,
     /// AMPC: offset of the logistic weight 1/(1 + e^(−Q_ada + offset)), dimensionless (2.5) (eq 22).
     pub ampc_offset: f64,
+    /// AMPC: the lowest position weight per world axis, 1/m² (0, 0, 0: eq 22 alone); the
+    /// adaptive weight is max(floor, Q_base / (1 + e^(−Q_ada + offset))).
+    pub ampc_weight_floor_pm2: [f64; 3],
+    /// AMPC: `per_axis` (default: each axis from its own error) or `shared_y` (§3.1: one x/y
+    /// weight from the y error).
+    pub ampc_weight_axes: AmpcWeightAxes,
+    /// MPC: offset-free tracking: `observer` (default: a disturbance force estimated by a Kalman
+    /// filter that also filters the estimates), `integral` or `off` (see `control::observer`).
+    pub offset_free: OffsetFree,
+    /// Observer: measured-position noise it assumes, m (default: the sensing's: `truth` 1e-4,
+    /// `noisy` its `position_sigma_m`, `camera` the filter's `position_sigma_m`).
+    pub observer_position_sigma_m: Option<f64>,
+    /// Observer: measured-velocity noise it assumes, m/s (default: the sensing's: `truth` 1e-4,
+    /// `noisy` its `velocity_sigma_mps`, `camera` 0.01).
+    pub observer_velocity_sigma_mps: Option<f64>,
+    /// Observer: control periods by which the measurements lag the present; the observer
+    /// predicts them forward through the forces sent since (default: the sensing's: `noisy`
+    /// its `latency_s` in whole control periods, else 0).
+    pub observer_latency_steps: Option<usize>,
+    /// Observer: model error as an acceleration, m/s² (0.01).
+    pub observer_accel_sigma_mps2: f64,
+    /// Observer: random walk of the disturbance force, N/√s (0.05): its bandwidth.
+    pub observer_disturbance_sigma_n_per_sqrt_s: f64,
+    /// Observer: random acceleration of the neighbours, whose estimates it also filters for
+    /// the VO, m/s² (0.01).
+    pub observer_neighbour_accel_sigma_mps2: f64,
+    /// Integral action: gain from the position error to the disturbance force, N/(m s) (1.0).
+    pub integral_gain_npms: f64,
     /// MPC: plan in the horizontal plane (x, y) and hold depth with the PD (true); false: 3-D.
     pub planar: bool,
     /// MOAC: distance (see `vo_threshold_measure`) under which a neighbour's VO cone is active, m (1.2).
@@ -121,6 +194,15 @@ pub struct ControllerConfig {
     pub vo_threshold_measure: VoThresholdMeasure,
     /// MOAC: margin added to r_rob + r_obs in the cone's radius, m (0.05).
     pub vo_margin_m: f64,
+    /// MOAC: avoid the other robots too (member avoidance, true); false: obstacles only (Fig 12(f)).
+    pub vo_avoid_robots: bool,
+    /// MOAC: `absolute` (default) or `incremental` (the paper's eq 28–32) VO rows.
+    pub vo_form: VoForm,
+    /// MOAC: only collisions within this time make a VO: the cones are truncated at this
+    /// horizon, s (10); 0 gives the paper's infinite cones, which forbid any approach to a
+    /// neighbour at rest however slow (two robots whose goals lie inside each other's
+    /// threshold then stop short of them).
+    pub vo_time_horizon_s: f64,
     /// MOAC: relative speed away from a neighbour demanded when already within r, m/s (0.05).
     pub vo_inside_escape_mps: f64,
     /// MOAC: fraction of the velocity change the Δτ/τ bounds allow by each predicted step that
@@ -161,8 +243,8 @@ impl Default for ControllerConfig {
             np: 20,
             nc: 5,
             q_base_pm2: [10.0, 10.0, 10.0],
-            q_velocity_s2pm2: [0.0, 0.0, 0.0],
-            r_dtau_pn2: [2.0, 2.0, 2.0],
+            q_velocity_s2pm2: [15.0, 15.0, 15.0],
+            r_dtau_pn2: [1.0, 1.0, 1.0],
             slack_quadratic_s2pm2: 1e4,
             slack_linear_spm: 1e3,
             slack_tolerance_mps: 1e-5,
@@ -170,12 +252,25 @@ impl Default for ControllerConfig {
             dtau_max_n: [0.3; 3],
             tau_min_n: [-1.5; 3],
             tau_max_n: [1.5; 3],
-            k_ada_pm: 10.0,
+            k_ada_pm: 1000.0,
             ampc_offset: 2.5,
+            ampc_weight_floor_pm2: [0.0; 3],
+            ampc_weight_axes: AmpcWeightAxes::PerAxis,
+            offset_free: OffsetFree::Observer,
+            observer_position_sigma_m: None,
+            observer_velocity_sigma_mps: None,
+            observer_latency_steps: None,
+            observer_accel_sigma_mps2: 0.01,
+            observer_disturbance_sigma_n_per_sqrt_s: 0.05,
+            observer_neighbour_accel_sigma_mps2: 0.01,
+            integral_gain_npms: 1.0,
             planar: true,
             vo_threshold_m: 1.2,
             vo_threshold_measure: VoThresholdMeasure::Clearance,
             vo_margin_m: 0.05,
+            vo_avoid_robots: true,
+            vo_form: VoForm::Absolute,
+            vo_time_horizon_s: 10.0,
             vo_inside_escape_mps: 0.05,
             vo_escape_authority: 0.8,
             rs_sample_radius_mps: 0.2,
@@ -208,6 +303,7 @@ impl ControllerConfig {
             ("kd_nspm", &self.kd_nspm),
             ("q_base_pm2", &self.q_base_pm2),
             ("q_velocity_s2pm2", &self.q_velocity_s2pm2),
+            ("ampc_weight_floor_pm2", &self.ampc_weight_floor_pm2),
             ("model_linear_damping_nspm", &self.model_linear_damping_nspm),
             (
                 "model_quadratic_damping_ns2pm2",
@@ -231,7 +327,18 @@ impl ControllerConfig {
             ("yaw_kd_nmsprad", self.yaw_kd_nmsprad),
             ("k_ada_pm", self.k_ada_pm),
             ("vo_margin_m", self.vo_margin_m),
+            ("vo_time_horizon_s", self.vo_time_horizon_s),
             ("vo_inside_escape_mps", self.vo_inside_escape_mps),
+            ("observer_accel_sigma_mps2", self.observer_accel_sigma_mps2),
+            (
+                "observer_disturbance_sigma_n_per_sqrt_s",
+                self.observer_disturbance_sigma_n_per_sqrt_s,
+            ),
+            ("integral_gain_npms", self.integral_gain_npms),
+            (
+                "observer_neighbour_accel_sigma_mps2",
+                self.observer_neighbour_accel_sigma_mps2,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 push(name, format!("expected a finite value ≥ 0, got {v}"));
@@ -245,6 +352,17 @@ impl ControllerConfig {
             ("rs_sample_radius_mps", self.rs_sample_radius_mps),
         ] {
             if !(v.is_finite() && v > 0.0) {
+                push(name, format!("expected a finite value > 0, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("observer_position_sigma_m", self.observer_position_sigma_m),
+            (
+                "observer_velocity_sigma_mps",
+                self.observer_velocity_sigma_mps,
+            ),
+        ] {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
                 push(name, format!("expected a finite value > 0, got {v}"));
             }
         }
@@ -270,6 +388,12 @@ impl ControllerConfig {
                     "expected a value in (0, 1], got {}",
                     self.vo_escape_authority
                 ),
+            );
+        }
+        if let Some(n) = self.observer_latency_steps.filter(|n| *n > 100) {
+            push(
+                "observer_latency_steps",
+                format!("expected at most 100 control periods, got {n}"),
             );
         }
         if self.rs_max_draws == 0 {

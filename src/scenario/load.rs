@@ -192,9 +192,23 @@ impl fmt::Display for IssueOrigin {
     }
 }
 
+/// How bad a [`ScenarioIssue`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default)]
+pub enum Severity {
+    /// The scenario cannot run: loading fails.
+    #[default]
+    Error,
+    /// It runs, but probably not as meant (a camera that misses part of the pool, …): loading
+    /// succeeds and the warning is kept ([`crate::model::Model::warnings`]; the CLI prints it as
+    /// `warning: …`).
+    Warning,
+}
+
 /// One located problem; displays as `FILE:LINE:COL: FIELD: MESSAGE` (or `--set ARG: FIELD: MESSAGE`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ScenarioIssue {
+    /// Error or warning.
+    pub severity: Severity,
     /// Where it is.
     pub origin: IssueOrigin,
     /// Dotted field path with 0-based indices (`robots[1].plant.mass_kg`); `(syntax)` for a
@@ -247,27 +261,48 @@ impl ScenarioError {
     }
 }
 
-/// Read, override and validate the scenario at `path`.
+/// Read, override and validate the scenario at `path` (its warnings are dropped).
 pub fn load_scenario(path: &Path, overrides: &[Override]) -> Result<Scenario, ScenarioError> {
+    load_scenario_with_warnings(path, overrides).map(|(s, _)| s)
+}
+
+/// Read, override and validate the scenario at `path`; with it come its located warnings
+/// ([`Severity::Warning`], in file order).
+pub fn load_scenario_with_warnings(
+    path: &Path,
+    overrides: &[Override],
+) -> Result<(Scenario, Vec<ScenarioIssue>), ScenarioError> {
     let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    load_scenario_str(&text, &path.display().to_string(), overrides)
+    load_scenario_str_with_warnings(&text, &path.display().to_string(), overrides)
 }
 
-/// Parse, override and validate scenario `text`; `file_label` names it in errors.
+/// Parse, override and validate scenario `text`; `file_label` names it in errors (its
+/// warnings are dropped).
 pub fn load_scenario_str(
     text: &str,
     file_label: &str,
     overrides: &[Override],
 ) -> Result<Scenario, ScenarioError> {
+    load_scenario_str_with_warnings(text, file_label, overrides).map(|(s, _)| s)
+}
+
+/// Parse, override and validate scenario `text`; `file_label` names it in errors; with the
+/// scenario come its located warnings ([`Severity::Warning`], in file order).
+pub fn load_scenario_str_with_warnings(
+    text: &str,
+    file_label: &str,
+    overrides: &[Override],
+) -> Result<(Scenario, Vec<ScenarioIssue>), ScenarioError> {
     let spanned = match Document::parse(text.to_string()) {
         Ok(doc) => doc,
         Err(e) => {
             let offset = e.span().map_or(0, |s| s.start);
             let (line, column) = line_column(text, offset);
             return Err(invalid(vec![ScenarioIssue {
+                severity: Severity::Error,
                 origin: IssueOrigin::File {
                     file: file_label.to_string(),
                     line,
@@ -297,6 +332,7 @@ pub fn load_scenario_str(
         match applied {
             Ok(segs) => ctx.overrides.push((o.to_string(), segs)),
             Err(message) => issues.push(ScenarioIssue {
+                severity: Severity::Error,
                 origin: IssueOrigin::Set { arg: o.to_string() },
                 field: o.path.clone(),
                 message,
@@ -327,12 +363,17 @@ pub fn load_scenario_str(
 
     let mut located: Vec<ScenarioIssue> = validate(&scenario)
         .into_iter()
-        .map(|issue| ctx.semantic_issue(&issue))
+        .map(|issue| ctx.semantic_issue(&issue, Severity::Error))
         .collect();
+    // File issues by position, then `--set` issues; the sort is stable.
     if located.is_empty() {
-        Ok(scenario)
+        let mut warnings: Vec<ScenarioIssue> = super::warnings(&scenario)
+            .into_iter()
+            .map(|issue| ctx.semantic_issue(&issue, Severity::Warning))
+            .collect();
+        warnings.sort_by(|a, b| a.origin.cmp(&b.origin));
+        Ok((scenario, warnings))
     } else {
-        // File issues by position, then `--set` issues; the sort is stable.
         located.sort_by(|a, b| a.origin.cmp(&b.origin));
         Err(invalid(located))
     }
@@ -715,15 +756,17 @@ impl Locator<'_> {
             field
         };
         ScenarioIssue {
+            severity: Severity::Error,
             origin: self.origin(&segs, target, span),
             field,
             message: human.message,
         }
     }
 
-    fn semantic_issue(&self, issue: &FieldIssue) -> ScenarioIssue {
+    fn semantic_issue(&self, issue: &FieldIssue, severity: Severity) -> ScenarioIssue {
         let segs = parse_path(&issue.path).unwrap_or_default();
         ScenarioIssue {
+            severity,
             origin: self.origin(&segs, Target::Value, None),
             field: issue.path.clone(),
             message: issue.message.clone(),

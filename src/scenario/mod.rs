@@ -10,20 +10,25 @@ mod camera_cfg;
 mod controller_cfg;
 mod currents_cfg;
 mod load;
+mod reach;
 mod sensing_cfg;
 mod validate;
 
 pub use assert_cfg::{AssertConfig, AssertOverride};
 pub use camera_cfg::{CameraConfig, FrameRenderer};
-pub use controller_cfg::{ControllerConfig, ControllerKind, QpForm, VoThresholdMeasure};
+pub use controller_cfg::{
+    AmpcWeightAxes, ControllerConfig, ControllerKind, OffsetFree, QpForm, VoForm,
+    VoThresholdMeasure,
+};
 pub use currents_cfg::{
     CirculationConfig, CurrentsConfig, GaussMarkovConfig, GustsConfig, SteadyConfig, WakesConfig,
     MAX_CIRCULATION_MODE,
 };
 pub use load::{
-    load_scenario, load_scenario_str, resolved_toml, IssueOrigin, Override, ScenarioError,
-    ScenarioIssue,
+    load_scenario, load_scenario_str, load_scenario_str_with_warnings, load_scenario_with_warnings,
+    resolved_toml, IssueOrigin, Override, ScenarioError, ScenarioIssue, Severity,
 };
+pub use reach::warnings;
 pub use sensing_cfg::{
     FilterConfig, NoiseConfig, TrackerConfig, MARKER_PALETTE_RGB, MIN_MEASUREMENT_SIGMA,
 };
@@ -622,6 +627,7 @@ impl Scenario {
         };
         let invalid = |field: &str, message: String| ScenarioError::Invalid {
             issues: vec![ScenarioIssue {
+                severity: Severity::Error,
                 origin: origin(),
                 field: field.to_string(),
                 message,

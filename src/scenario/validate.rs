@@ -79,6 +79,7 @@ pub fn validate(scenario: &Scenario) -> Vec<FieldIssue> {
     }
     check_ids(scenario, &mut issues);
     check_overlaps(scenario, &mut issues);
+    super::reach::check_paths_in_pool(scenario, &mut issues);
     if scenario.outputs.trajectory_every == 0 {
         issues.push(FieldIssue::new(
             "outputs.trajectory_every",
@@ -458,7 +459,6 @@ fn check_ids(s: &Scenario, issues: &mut Vec<FieldIssue>) {
     }
 }
 
-/// Distance from `point` to the obstacle's collider placed at its path start (where it is at t = 0).
 fn check_formation(s: &Scenario, issues: &mut Vec<FieldIssue>) {
     let Some(f) = &s.formation else {
         return;
@@ -556,6 +556,7 @@ fn check_variants(s: &Scenario, issues: &mut Vec<FieldIssue>) {
     }
 }
 
+/// Distance from `point` to the obstacle's collider placed at its path start (where it is at t = 0).
 fn distance_to_obstacle(o: &ObstacleConfig, point: &Vector3<f64>) -> f64 {
     let centre = Vector3::from(o.path.start_m);
     let d = point - centre;

@@ -14,6 +14,7 @@ use crate::control::{
 use crate::currents::CurrentField;
 use crate::metrics::Metrics;
 use crate::model::{CameraModel, Model};
+use crate::planning::Reference;
 use crate::sensing::{Estimates, FrameReport, Sensing};
 use crate::world::{BodyState, World};
 
@@ -92,6 +93,8 @@ pub struct StepRecord {
     pub commands: Vec<Command>,
     /// Water velocity at each robot at `t_s`, m/s.
     pub robot_currents_mps: Vec<Vector3<f64>>,
+    /// Each robot's jet thrusts at `t_s` (`x_jets` actuation), N.
+    pub jet_thrusts_n: Vec<Option<[f64; 4]>>,
     /// Water velocity at each obstacle at `t_s`, m/s.
     pub obstacle_currents_mps: Vec<Vector3<f64>>,
     /// Each robot's control status.
@@ -185,8 +188,9 @@ impl std::fmt::Debug for Data {
 }
 
 impl Data {
-    /// The data of `model` at t = 0, with the scenario's built-in controllers.
-    pub fn new(model: &Model, reference_lengths_m: Vec<f64>) -> Self {
+    /// The data of `model` at t = 0, with the scenario's built-in controllers; its robots
+    /// follow `references` (one per robot).
+    pub fn new(model: &Model, references: &[Reference]) -> Self {
         let world = World::new(model);
         let mut sensing = Sensing::new(model);
         let robots = world.robot_states();
@@ -215,7 +219,7 @@ impl Data {
                 .collect(),
             commands: vec![Command::default(); n],
             last_force_n: vec![Vector3::zeros(); n],
-            metrics: Metrics::new(model, reference_lengths_m),
+            metrics: Metrics::new(model, references),
             estimates,
             last_step: None,
             frames: Vec::new(),

@@ -141,7 +141,7 @@ impl Simulation {
             SensingMode::Camera => Some(FrameSource::for_model(model)?),
             _ => None,
         };
-        let data = Data::new(model, references.iter().map(Reference::length_m).collect());
+        let data = Data::new(model, &references);
         Ok(Self {
             model: model.clone(),
             references,
@@ -376,8 +376,7 @@ impl Simulation {
             }
             return Ok(());
         }
-        let lengths = self.references.iter().map(Reference::length_m).collect();
-        self.data = Data::new(&self.model, lengths);
+        self.data = Data::new(&self.model, &self.references);
         self.wall = Duration::ZERO;
         Ok(())
     }

@@ -21,6 +21,7 @@ use nalgebra::Vector3;
 
 use super::data::{Data, Driver, FrameRecord, Observation, StepRecord};
 use super::SimError;
+use crate::actuation::Actuator;
 use crate::control::{sanitize, BodyEstimate, ControlOutput, ControlStatus};
 use crate::currents::WakeSource;
 use crate::metrics::PairKindLabel;
@@ -111,6 +112,7 @@ pub(super) fn control_step(
         t_s,
         references_m,
         commands: d.commands.clone(),
+        jet_thrusts_n: d.actuators.iter().map(Actuator::jet_thrusts_n).collect(),
         robot_currents_mps: robots
             .iter()
             .enumerate()
@@ -125,15 +127,9 @@ pub(super) fn control_step(
         obstacles,
     };
     // Tracking is sampled at control steps, against the reference at the same instant.
-    for (i, r) in references.iter().enumerate() {
-        d.metrics.observe_tracking(
-            i,
-            t_s,
-            &record.robots[i].position_m,
-            &record.references_m[i],
-            &r.goal_m(),
-            r.goal_tolerance_m(),
-        );
+    for (i, (robot, reference_m)) in record.robots.iter().zip(&record.references_m).enumerate() {
+        d.metrics
+            .observe_tracking(i, t_s, &robot.position_m, reference_m);
     }
 
     d.frames.clear();
@@ -208,7 +204,7 @@ fn physics_step(model: &Model, d: &mut Data) {
         .collect();
     for (i, p) in robot_positions.iter().enumerate() {
         d.metrics
-            .observe_physics(i, dt_s, p, &wrenches[i].0, saturated[i]);
+            .observe_physics(i, t_after_s, dt_s, p, &wrenches[i].0, saturated[i]);
     }
     for s in &pairs {
         let label = match s.kind {

@@ -11,7 +11,7 @@ use shoal::control::{
     build_controller, BodyEstimate, ControlInput, ControlStatus, Controller, MpcController,
     MpcVariant, QpForm, ReferenceHorizon, RobotEstimate,
 };
-use shoal::scenario::{ControllerConfig, ControllerKind, PlantConfig};
+use shoal::scenario::{ControllerConfig, ControllerKind, OffsetFree, PlantConfig, VoForm};
 
 const T_S: f64 = 0.1;
 
@@ -303,7 +303,12 @@ fn check_qp_step(ctl: &MpcController, cfg: &ControllerConfig, dims: usize) -> (b
         // "Zero" is below the slack tolerance: a row may miss its bound by that much.
         for row in &info.vo_rows {
             for (j, v) in info.predicted_velocity_mps.iter().enumerate() {
-                let nv = row.normal.dot(v);
+                // An incremental row j ≥ 2 bounds the change from the step before (eq 28).
+                let prev = match (row.incremental, j) {
+                    (true, 1..) => row.normal.dot(&info.predicted_velocity_mps[j - 1]),
+                    _ => 0.0,
+                };
+                let nv = row.normal.dot(v) - prev;
                 assert!(
                     nv >= row.bound_mps[j] - slack - 1e-6,
                     "VO row j={j}: {nv} < {} (slack {slack})",
@@ -605,7 +610,8 @@ fn ampc_weight_rises_with_error() {
     let c = cfg(ControllerKind::Ampc);
     let ctl = MpcController::new(&c, MpcVariant::Ampc, 0);
     let mut prev = 0.0;
-    for e in [0.0, 0.05, 0.1, 0.25, 0.5, 1.0, 3.0] {
+    // K_ada is per centimetre (1000 /m): the weight saturates at Q_base within a few mm.
+    for e in [0.0, 0.0005, 0.001, 0.002, 0.003, 0.005, 0.03] {
         let w = ctl.adaptive_weight(10.0, e);
         assert!(w > prev, "weight at {e}: {w} ≤ {prev}");
         assert!((ctl.adaptive_weight(10.0, -e) - w).abs() < 1e-15);
@@ -615,7 +621,7 @@ fn ampc_weight_rises_with_error() {
     assert!(prev > 9.99);
     // And through a step: a bigger offset from the reference gives a bigger weight on that axis.
     let mut weights = Vec::new();
-    for dy in [0.05, 0.5] {
+    for dy in [0.001, 0.004] {
         let mut ctl = MpcController::new(&c, MpcVariant::Ampc, 0);
         let reference =
             line_reference(Vector3::new(0.0, dy, 0.0), Vector3::zeros(), 0.0, 0.0, c.np);
@@ -702,12 +708,14 @@ proptest! {
             0..4,
         ),
         rs in any::<bool>(),
+        incremental in any::<bool>(),
         seed in any::<u64>(),
     ) {
         let kind = if rs { ControllerKind::RsAmpc } else { ControllerKind::MoacAmpc };
         let c = ControllerConfig {
             planar,
             qp_form: if sparse { QpForm::Sparse } else { QpForm::Condensed },
+            vo_form: if incremental { VoForm::Incremental } else { VoForm::Absolute },
             ..cfg(kind)
         };
         let mut ctl = MpcController::new(&c, variant_of(kind), seed);
@@ -731,4 +739,144 @@ proptest! {
             prop_assert!(out.command.force_n[a].abs() <= 1.5 + 1e-9);
         }
     }
+}
+
+// ---------------------------------------------------------------- offset-free tracking
+
+/// A line reference at 0.1 m/s along x with a steady 0.1 m/s current across it (open water,
+/// direct actuation): the largest tracking error while the reference moves, after 15 s.
+fn cross_current_error_m(kind: &str, offset_free: &str) -> f64 {
+    let text = format!(
+        r#"
+        name = "cross_current"
+        duration_s = 30.0
+        [pool]
+        kind = "open"
+        [[robots]]
+        start_m = [0.0, 0.0, -0.5]
+        reference = {{ kind = "line", end_m = [3.0, 0.0, -0.5], speed_mps = 0.1 }}
+        [currents.steady]
+        velocity_mps = [0.0, 0.1, 0.0]
+        [controller]
+        kind = "{kind}"
+        offset_free = "{offset_free}"
+        "#
+    );
+    let model = shoal::Model::from_toml(&text, "cross_current.toml", &[]).unwrap();
+    let mut sim = shoal::Simulation::new(&model).unwrap();
+    let mut worst: f64 = 0.0;
+    while !sim.finished() {
+        sim.step().unwrap();
+        let r = sim.last_step().unwrap();
+        if r.t_s >= 15.0 {
+            worst = worst.max((r.robots[0].position_m - r.references_m[0]).norm());
+        }
+    }
+    worst
+}
+
+#[test]
+fn a_steady_cross_current_leaves_at_most_2_cm_of_tracking_error() {
+    for kind in ["mpc", "ampc", "moac-ampc"] {
+        let e = cross_current_error_m(kind, "observer");
+        assert!(e <= 0.02, "{kind}: steady-state error {e} m");
+    }
+    // Without offset-free tracking the current's drag pushes the robot well off the line.
+    let off = cross_current_error_m("ampc", "off");
+    assert!(off > 0.05, "no offset-free tracking: {off} m");
+}
+
+#[test]
+fn the_observer_filters_noise_and_the_integral_winds_within_its_limit() {
+    // A robot at rest, measured with 1 cm / 1 cm/s white noise: the observer's estimate the
+    // QP starts from moves far less than the readings.
+    let c = ControllerConfig {
+        observer_position_sigma_m: Some(0.01),
+        observer_velocity_sigma_mps: Some(0.01),
+        ..cfg(ControllerKind::Ampc)
+    };
+    let mut ctl = MpcController::new(&c, MpcVariant::Ampc, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let reference = line_reference(Vector3::zeros(), Vector3::zeros(), 0.0, 0.0, c.np);
+    let (mut raw, mut filtered) = (0.0, 0.0);
+    let mut last = Vector3::zeros();
+    for k in 0..200 {
+        let noise = Vector3::new(
+            rng.random_range(-0.017..0.017),
+            rng.random_range(-0.017..0.017),
+            0.0,
+        );
+        let robot = RobotEstimate {
+            position_m: noise,
+            velocity_mps: noise,
+            ..still_robot()
+        };
+        let out = ctl.step(&input(k as f64 * T_S, &robot, &reference, &[], last));
+        last = out.command.force_n;
+        if k >= 50 {
+            let info = ctl.last_step().unwrap();
+            raw += noise.x.powi(2);
+            filtered += info.estimated_velocity_mps.x.powi(2);
+        }
+    }
+    assert!(filtered < 0.2 * raw, "filtered {filtered} vs raw {raw}");
+    let integral = ControllerConfig {
+        offset_free: OffsetFree::Integral,
+        ..cfg(ControllerKind::Mpc)
+    };
+    let mut ctl = MpcController::new(&integral, MpcVariant::Mpc, 0);
+    let off = RobotEstimate {
+        position_m: Vector3::new(0.5, 0.0, 0.0),
+        ..still_robot()
+    };
+    for k in 0..500 {
+        ctl.step(&input(
+            k as f64 * T_S,
+            &off,
+            &reference,
+            &[],
+            Vector3::zeros(),
+        ));
+    }
+    let d = ctl.last_step().unwrap().disturbance_n;
+    assert!((d.x - integral.tau_max_n[0]).abs() < 1e-12, "{d:?}");
+}
+
+#[test]
+fn ampc_reads_k_ada_per_centimetre_and_keeps_its_floor() {
+    let c = cfg(ControllerKind::Ampc);
+    let ctl = MpcController::new(&c, MpcVariant::Ampc, 0);
+    // The paper's K_ada = 10 per cm: a 1 cm mean error already gives ~Q_base.
+    assert!(ctl.adaptive_weight(10.0, 0.01) > 9.99);
+    assert!((ctl.adaptive_weight(10.0, 0.0) - 10.0 / (1.0 + 2.5f64.exp())).abs() < 1e-12);
+    // A floor holds the weight up where eq 22 would let it fall.
+    let floored = ControllerConfig {
+        ampc_weight_floor_pm2: [5.0; 3],
+        ..c.clone()
+    };
+    let mut ctl = MpcController::new(&floored, MpcVariant::Ampc, 0);
+    let at_rest = RobotEstimate {
+        velocity_mps: Vector3::zeros(),
+        ..still_robot()
+    };
+    let reference = line_reference(Vector3::zeros(), Vector3::zeros(), 0.0, 0.0, c.np);
+    ctl.step(&input(0.0, &at_rest, &reference, &[], Vector3::zeros()));
+    assert_eq!(ctl.last_step().unwrap().weights_pm2.x, 5.0);
+    // Shared X/Y weight (§3.1): x follows the y error.
+    let shared = ControllerConfig {
+        ampc_weight_axes: shoal::scenario::AmpcWeightAxes::SharedY,
+        ..c.clone()
+    };
+    let mut ctl = MpcController::new(&shared, MpcVariant::Ampc, 0);
+    let reference = line_reference(
+        Vector3::new(0.0, 0.002, 0.0),
+        Vector3::zeros(),
+        0.0,
+        0.0,
+        c.np,
+    );
+    ctl.step(&input(0.0, &at_rest, &reference, &[], Vector3::zeros()));
+    let w = ctl.last_step().unwrap().weights_pm2;
+    assert_eq!(w.x, w.y);
+    assert!(w.y < 10.0 && w.y > 1.0, "{w:?}");
 }

@@ -49,11 +49,15 @@ fn fig10_moac_ampc_keeps_the_radius_sum_without_contact() {
         let p = &s.pairs[0];
         assert!(p.min_distance_m >= 0.40, "{name}: {}", p.min_distance_m);
         assert_no_qp_trouble(&s);
+        if name == "moac-ampc" {
+            // Calm water: within 1 cm of the goal from 5 s after the stop.
+            assert_holds_station(&s, 0.01, name);
+        }
     }
 }
 
 #[test]
-fn fig12_formation_avoids_obstacles_and_each_other() {
+fn fig12_formation_avoids_obstacles_and_each_other_and_fig12f_does_not_avoid_members() {
     let s = run(&load("scenarios/paper/fig12_formation.toml"));
     assert_eq!(s.contacts, 0);
     for p in &s.pairs {
@@ -71,33 +75,108 @@ fn fig12_formation_avoids_obstacles_and_each_other() {
         3
     );
     assert_no_qp_trouble(&s);
-}
-
-#[test]
-fn fig07_ampc_tracks_y_better_than_mpc() {
-    let base = load("scenarios/paper/fig07_ampc_vs_mpc.toml");
-    let ampc = run(&variant(&base, "ampc"));
-    let mpc = run(&variant(&base, "mpc"));
-    let (a, m) = (
-        &ampc.robots[0].tracking_mse_m2,
-        &mpc.robots[0].tracking_mse_m2,
+    // Fig 12(f): with the VO on the other robots switched off, robot-2 does not bend away
+    // from robot-1 at the start, and the two run into each other; the obstacles are still
+    // avoided.
+    let without = run(&load("scenarios/paper/fig12f_no_member_avoidance.toml"));
+    let pair = |s: &RunSummary| {
+        s.pairs
+            .iter()
+            .find(|p| p.a == "robot-1" && p.b == "robot-2")
+            .map(|p| p.min_distance_m)
+            .unwrap()
+    };
+    assert!(
+        pair(&without) < pair(&s) - 0.2,
+        "{} vs {}",
+        pair(&without),
+        pair(&s)
     );
-    assert!(a.y < m.y, "AMPC Y MSE {} vs MPC {}", a.y, m.y);
-    assert_no_qp_trouble(&ampc);
-    assert_no_qp_trouble(&mpc);
+    assert!(without.contacts > 0);
+    assert_obstacles_kept_beyond(&without, 0.6, "fig12f");
 }
 
 #[test]
-fn pool_runs_keep_every_robot_obstacle_distance_above_045() {
+fn fig07_ampc_beats_only_the_settled_weight_mpc() {
+    // Table 1, fairly: AMPC against MPC at the weight AMPC settles to, at its base weight and
+    // at the weight tuned for the task. AMPC is its base-weight MPC but for the last few mm.
+    let base = load("scenarios/paper/fig07_ampc_vs_mpc.toml");
+    let mse = |name: &str| {
+        let s = run(&variant(&base, name));
+        assert_no_qp_trouble(&s);
+        s.robots[0].tracking_mse_m2.y
+    };
+    let (ampc, settled, base_q, tuned) = (
+        mse("ampc"),
+        mse("mpc-settled"),
+        mse("mpc-base"),
+        mse("mpc-tuned"),
+    );
+    assert!(ampc < 0.5 * settled, "AMPC {ampc} vs settled MPC {settled}");
+    assert!(
+        (ampc - base_q).abs() < 0.02 * base_q,
+        "AMPC {ampc} vs base MPC {base_q}"
+    );
+    assert!(tuned <= ampc, "tuned MPC {tuned} vs AMPC {ampc}");
+}
+
+/// Every robot of `s` came within `tol_m` of its end point within 5 s of the reference's stop
+/// and stayed there to the end (`hold_error_m`, which exists for every robot here).
+fn assert_holds_station(s: &RunSummary, tol_m: f64, what: &str) {
+    for r in &s.robots {
+        let hold = r
+            .hold_error_m
+            .expect("the reference stops 5 s before the end");
+        assert!(
+            hold <= tol_m,
+            "{what}: {} drifts {hold} m from its goal",
+            r.id
+        );
+    }
+}
+
+#[test]
+fn pool_runs_avoid_the_obstacle_and_hold_station_within_3_cm() {
+    let main_job = "scenarios/pool_formation.toml";
     for file in [
         "scenarios/paper/fig14_pool_single.toml",
         "scenarios/paper/fig17_pool_formation.toml",
+        main_job,
     ] {
-        let s = run(&load(file));
+        let mut model = load(file);
+        if file == main_job {
+            model = Model::load(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join(file),
+                &[("sensing.mode", "truth")],
+            )
+            .unwrap();
+        }
+        let s = run(&model);
         assert_eq!(s.contacts, 0, "{file}");
         assert_obstacles_kept_beyond(&s, 0.45, file);
         assert_no_qp_trouble(&s);
+        // Robots that orbited their goals once the reference stopped (up to 12 cm away).
+        assert_holds_station(&s, 0.03, file);
     }
+}
+
+#[test]
+fn noisy_sensing_moves_the_command_at_most_twice_as_much_as_truth() {
+    // The controllers act on the observer's filtered estimates: the sensor noise must not turn
+    // into bang-bang chatter of the forces.
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/paper/fig14_pool_single.toml");
+    let truth = run(&Model::load(&file, &[]).unwrap());
+    let noisy = run(&Model::load(&file, &[("sensing.mode", "noisy")]).unwrap());
+    for (t, n) in truth.robots.iter().zip(&noisy.robots) {
+        assert!(
+            n.rms_dtau_n <= 2.0 * t.rms_dtau_n,
+            "{}: RMS Δτ {} N noisy vs {} N truth",
+            t.id,
+            n.rms_dtau_n,
+            t.rms_dtau_n
+        );
+    }
+    assert_eq!(noisy.contacts, 0);
 }
 
 #[test]

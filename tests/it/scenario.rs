@@ -6,12 +6,13 @@ use std::path::{Path, PathBuf};
 use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 use shoal::scenario::{
-    load_scenario, load_scenario_str, resolved_toml, ActuationConfig, ActuationKind, AssertConfig,
-    AssertOverride, CameraConfig, CenterConfig, CirculationConfig, ControllerConfig,
-    CurrentsConfig, FilterConfig, FormationConfig, GaussMarkovConfig, GustsConfig, IssueOrigin,
-    NoiseConfig, ObstacleConfig, OutputsConfig, Override, PathConfig, PathEnd, PlantConfig,
-    PoolConfig, PoolKind, ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError,
-    ScenarioIssue, SensingConfig, SteadyConfig, TrackerConfig, VariantConfig, WakesConfig,
+    load_scenario, load_scenario_str, load_scenario_str_with_warnings, load_scenario_with_warnings,
+    resolved_toml, ActuationConfig, ActuationKind, AssertConfig, AssertOverride, CameraConfig,
+    CenterConfig, CirculationConfig, ControllerConfig, CurrentsConfig, FilterConfig,
+    FormationConfig, GaussMarkovConfig, GustsConfig, IssueOrigin, NoiseConfig, ObstacleConfig,
+    OutputsConfig, Override, PathConfig, PathEnd, PlantConfig, PoolConfig, PoolKind,
+    ReferenceConfig, ReferenceKind, RobotConfig, Scenario, ScenarioError, ScenarioIssue,
+    SensingConfig, Severity, SteadyConfig, TrackerConfig, VariantConfig, WakesConfig,
 };
 
 const MINIMAL: &str =
@@ -569,6 +570,99 @@ fn readme_documents_every_field_with_its_default() {
                 let parsed: toml::Table = toml::from_str(&format!("v = {literal}"))
                     .unwrap_or_else(|e| panic!("{context}: {e}"));
                 assert_eq!(Some(&parsed["v"]), s.defaults.get(name), "{context}");
+            }
+        }
+    }
+}
+
+// ------------------------------------------------------------------------------- warnings
+
+fn warnings_of(text: &str) -> Vec<ScenarioIssue> {
+    let (_, warnings) = load_scenario_str_with_warnings(text, "w.toml", &[]).unwrap();
+    assert!(warnings.iter().all(|w| w.severity == Severity::Warning));
+    warnings
+}
+
+#[test]
+fn a_camera_that_misses_part_of_the_pool_or_a_path_is_a_located_warning() {
+    let text = r#"name = "low-camera"
+duration_s = 5.0
+[[robots]]
+start_m = [0.4, 1.0, -0.3]
+reference = { kind = "line", end_m = [3.0, 1.0, -0.3], speed_mps = 0.1 }
+[sensing]
+mode = "camera"
+[sensing.camera]
+altitude_m = 1.5
+"#;
+    let w = warnings_of(text);
+    let fields: Vec<&str> = w.iter().map(|w| w.field.as_str()).collect();
+    assert_eq!(fields, ["robots[0]", "sensing.camera"], "{w:?}");
+    // The pool's ends in x and its sides in y are out of view from 1.5 m.
+    assert!(
+        w[1].message.contains("x < ") && w[1].message.contains("y > "),
+        "{}",
+        w[1].message
+    );
+    assert!(
+        w[0].message.contains("(3.00, 1.00, -0.30)"),
+        "{}",
+        w[0].message
+    );
+    assert_eq!(
+        w[1].origin,
+        IssueOrigin::File {
+            file: "w.toml".into(),
+            line: 8,
+            column: 1
+        }
+    );
+    // The same file with the camera at 4 m: nothing to say; and no camera use: nothing either.
+    assert!(warnings_of(&text.replace("altitude_m = 1.5", "altitude_m = 4.0")).is_empty());
+    assert!(warnings_of(&text.replace("mode = \"camera\"", "mode = \"truth\"")).is_empty());
+}
+
+#[test]
+fn formation_members_inside_the_vo_threshold_are_a_warning() {
+    let text = r#"name = "tight"
+duration_s = 5.0
+[pool]
+kind = "open"
+[[robots]]
+start_m = [0.0, 0.0, -0.5]
+[[robots]]
+start_m = [0.0, 1.0, -0.5]
+[formation]
+shape = "offsets"
+offsets_m = [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+rotate_with_heading = false
+center = { kind = "line", start_m = [0.0, 0.0, -0.5], end_m = [2.0, 0.0, -0.5], speed_mps = 0.1 }
+[controller]
+kind = "moac-ampc"
+vo_threshold_m = 0.9
+"#;
+    let w = warnings_of(text);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert_eq!(w[0].field, "formation.offsets_m[0]");
+    assert!(
+        w[0].message.contains("clearance 0.40 m"),
+        "{}",
+        w[0].message
+    );
+    // Without member avoidance, or with a threshold below their clearance: no warning.
+    assert!(warnings_of(&text.replace("vo_threshold_m = 0.9", "vo_threshold_m = 0.3")).is_empty());
+    assert!(warnings_of(&format!("{text}vo_avoid_robots = false\n")).is_empty());
+}
+
+#[test]
+fn shipped_scenarios_have_no_warnings() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    for dir in [root.clone(), root.join("paper")] {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let (_, w) = load_scenario_with_warnings(&path, &[]).unwrap();
+                assert!(w.is_empty(), "{}: {w:?}", path.display());
             }
         }
     }

@@ -141,7 +141,16 @@ impl QpProblem {
                     }
                     for (h, row) in spec.vo_rows.iter().enumerate() {
                         for j in i..np {
-                            ab.push(r4 + h * np + j, -row.normal[a] * ax.theta_velocity[(j, i)]);
+                            // Incremental rows subtract the previous step's velocity (eq 28).
+                            let prev = if row.incremental && j > i {
+                                ax.theta_velocity[(j - 1, i)]
+                            } else {
+                                0.0
+                            };
+                            ab.push(
+                                r4 + h * np + j,
+                                -row.normal[a] * (ax.theta_velocity[(j, i)] - prev),
+                            );
                         }
                     }
                     ab.end_column();
@@ -168,7 +177,14 @@ impl QpProblem {
                     .axes
                     .iter()
                     .enumerate()
-                    .map(|(a, ax)| row.normal[a] * ax.free_velocity_mps[j])
+                    .map(|(a, ax)| {
+                        let prev = if row.incremental && j > 0 {
+                            ax.free_velocity_mps[j - 1]
+                        } else {
+                            0.0
+                        };
+                        row.normal[a] * (ax.free_velocity_mps[j] - prev)
+                    })
                     .sum();
                 self.b[r4 + h * np + j] = nv - row.bound_mps.get(j).copied().unwrap_or(0.0);
             }
@@ -252,6 +268,10 @@ impl QpProblem {
                     }
                     for (h, row) in spec.vo_rows.iter().enumerate() {
                         ab.push(v0 + h * np + (j - 1), -row.normal[a]);
+                        // v_j is the previous velocity of the incremental row j + 1 (eq 28).
+                        if row.incremental && j < np {
+                            ab.push(v0 + h * np + j, row.normal[a]);
+                        }
                     }
                     ab.end_column();
                 }

@@ -48,13 +48,16 @@ impl QpForm {
     }
 }
 
-/// A soft velocity half-plane over the horizon: n·v_{k+j} ≥ bound_j − ε, j = 1..=Np (eq 30–32).
+/// A soft velocity half-plane over the horizon: n·v_{k+j} ≥ bound_j − ε, j = 1..=Np (eq 30–32),
+/// or, `incremental`, n·(v_{k+j} − v_{k+j−1}) ≥ bound_j − ε for j ≥ 2 (eq 28).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VoRow {
     /// Unit normal n in the world frame (unplanned axes ignored).
     pub normal: Vector3<f64>,
     /// β_j for j = 1..=Np, m/s (absolute velocity: n·v_obs is already added).
     pub bound_mps: Vec<f64>,
+    /// Rows j ≥ 2 bound the change of n·v from the previous predicted step (row 1 is absolute).
+    pub incremental: bool,
 }
 
 /// Cost weights of one QP, per world axis (only the planned axes are read).
@@ -267,6 +270,7 @@ mod tests {
             &Vector3::new(0.1, -0.2, -0.5),
             &Vector3::new(0.05, -0.02, 0.01),
             &Vector3::new(0.2, -0.4, 0.1),
+            &Vector3::zeros(),
             0.1,
             np,
             nc,
@@ -319,6 +323,7 @@ mod tests {
             let vo = vec![VoRow {
                 normal: Vector3::new(0.6, -0.8, 0.0),
                 bound_mps: vec![0.03; np],
+                incremental: false,
             }];
             let w = weights();
             let b = bounds();

@@ -1,8 +1,13 @@
-//! Fig 16, 19: control inputs τ and increments Δτ per axis, with their bounds.
+//! Fig 16, 19: control inputs τ and increments Δτ per axis, with their bounds; Fig 16's jets
+//! about their base thrust.
 
-use super::panels::axis_panels;
+use plotters::style::{RGBColor, BLACK};
+
+use super::panels::{self, axis_panels, hline, per_axis_robot_lines};
 use super::{SERIES_H, SERIES_W};
+use crate::output::JET_COUNT;
 use crate::plot::data::RunData;
+use crate::scenario::ActuationKind;
 
 figure! {
     /// Fig 16, 19: control inputs τ per axis with their bounds.
@@ -66,3 +71,53 @@ figure! {
         )
     },
 }
+
+figure! {
+    /// Fig 16: the four jets' thrusts of `x_jets` robots about their base thrust.
+    pub(crate) struct Jets<'a> {
+        data: &'a RunData,
+    }
+    name: "jet_thrusts",
+    size: (SERIES_W, SERIES_H),
+    caption: |_| {
+        "Thrust of each of the four water-jets per robot (x_jets drive; jet k at body angle \
+         45° + 90° k), after the thrust lag; green: the base thrust at which the robot holds \
+         still, dashed: base ± the jet bound."
+    },
+    draw: |data, root| {
+        let tr = data.time_range_s();
+        let jets = data
+            .model
+            .robots()
+            .iter()
+            .find(|r| r.actuation.kind == ActuationKind::XJets)
+            .map(|r| &r.actuation);
+        let panels = (0..JET_COUNT)
+            .map(|k| {
+                let mut lines = per_axis_robot_lines(data, |s, i| {
+                    s[i].jet_thrusts_n.map(|j| j[k])
+                });
+                if let Some(a) = jets {
+                    lines.push(hline(tr, a.base_thrust_n, Some("base".into()), GREEN_BASE));
+                    lines.push(hline(
+                        tr,
+                        a.base_thrust_n + a.jet_bound_n,
+                        Some("bounds".into()),
+                        BLACK,
+                    ));
+                    lines.push(hline(tr, (a.base_thrust_n - a.jet_bound_n).max(0.0), None, BLACK));
+                }
+                (format!("jet {k} (N)"), lines)
+            })
+            .collect();
+        panels::panels(
+            root,
+            &format!("{}: jet thrusts", data.model.scenario().name),
+            tr,
+            panels,
+        )
+    },
+}
+
+/// The base-thrust line (the paper's Fig 16 draws it green).
+const GREEN_BASE: RGBColor = RGBColor(0, 150, 60);

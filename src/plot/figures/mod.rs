@@ -51,13 +51,15 @@ mod currents;
 mod distances;
 mod inputs;
 mod panels;
+mod perspective;
 mod plan;
 mod tracking;
 mod variants;
 
 pub(crate) use currents::CurrentArrows;
 pub(crate) use distances::Distances;
-pub(crate) use inputs::{Increments, Inputs};
+pub(crate) use inputs::{Increments, Inputs, Jets};
+pub(crate) use perspective::{has_depth_motion, Perspective};
 pub(crate) use plan::TopDown;
 pub(crate) use tracking::Tracking;
 pub(crate) use variants::{VariantsDistances, VariantsInputs, VariantsTopDown, VariantsTracking};
@@ -157,17 +159,21 @@ pub(crate) fn equal_aspect(e: (f64, f64, f64, f64), w: f64, h: f64) -> (f64, f64
 
 /// The desired path of each robot in plan (the references of `Reference::for_model`).
 pub(crate) fn desired_paths(data: &RunData) -> Vec<Vec<(f64, f64)>> {
+    desired_paths_3d(data)
+        .into_iter()
+        .map(|path| path.iter().map(|p| (p.x, p.y)).collect())
+        .collect()
+}
+
+/// The desired path of each robot (the references of `Reference::for_model`), 401 samples.
+pub(crate) fn desired_paths_3d(data: &RunData) -> Vec<Vec<Vector3<f64>>> {
     let refs = Reference::for_model(&data.model);
     let (t0, t1) = (0.0, data.model.scenario().duration_s.max(0.0));
     let n = 400;
     refs.iter()
         .map(|r| {
             (0..=n)
-                .map(|k| {
-                    let t = t0 + (t1 - t0) * k as f64 / n as f64;
-                    let (p, _) = r.sample(t);
-                    (p.x, p.y)
-                })
+                .map(|k| r.sample(t0 + (t1 - t0) * k as f64 / n as f64).0)
                 .collect()
         })
         .collect()
