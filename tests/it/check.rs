@@ -401,12 +401,18 @@ fn every_shipped_scenario_meets_its_limits() {
     assert_eq!(out.status.code(), Some(0), "{table}{}", text(&out.stderr));
     // Every file carries limits beyond the default collision check.
     let files = check::scenario_files(&[repo("scenarios")]).unwrap();
-    assert_eq!(files.len(), 9);
+    assert_eq!(files.len(), 10);
     for f in &files {
         let m = shoal::Model::load(f, &[]).unwrap();
         let s = m.scenario();
         assert!(s.assert.max_tracking_rmse_m.is_some(), "{}", f.display());
-        assert!(s.assert.collision_free, "{}", f.display());
+        // Fig 12(f) shows the members colliding without member avoidance.
+        assert_eq!(
+            s.assert.collision_free,
+            s.name != "fig12f_no_member_avoidance",
+            "{}",
+            f.display()
+        );
         assert!(
             table.lines().any(|l| {
                 let cells: Vec<&str> = l.split_whitespace().collect();
@@ -420,7 +426,7 @@ fn every_shipped_scenario_meets_its_limits() {
         );
     }
     let cases = junit_cases(&std::fs::read_to_string(&junit).unwrap());
-    // 9 files, two of them with two variants: 11 cases per seed.
-    assert_eq!(cases.len(), 11 * 3);
+    // 10 files, Fig 7's with four variants and Fig 10's with two: 14 cases per seed.
+    assert_eq!(cases.len(), 14 * 3);
     assert!(cases.iter().all(|c| c.3.is_none()));
 }
