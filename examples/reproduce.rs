@@ -13,7 +13,7 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
-use shoal::metrics::{PairSummary, RobotSummary};
+use shoal::metrics::PairSummary;
 use shoal::plot::plot_run;
 use shoal::{run_model, run_variants, Model, RunOptions, Simulation, Summary as RunSummary};
 
@@ -233,10 +233,6 @@ fn pair_d(s: &RunSummary, a: &str, b: &str) -> f64 {
     pair(s, a, b).map_or(f64::NAN, |p| p.min_distance_m)
 }
 
-fn robot<'a>(s: &'a RunSummary, id: &str) -> Option<&'a RobotSummary> {
-    s.robots.iter().find(|r| r.id == id)
-}
-
 /// The worst station-keeping error of a run's robots, m (NaN when no window opens).
 fn worst_hold(s: &RunSummary) -> f64 {
     s.robots
@@ -284,6 +280,7 @@ impl Mark {
 struct Table(String);
 
 impl Table {
+    #[allow(clippy::too_many_arguments)]
     fn row(
         &mut self,
         id: &str,
@@ -695,24 +692,40 @@ fn main() -> Result<()> {
             &c17,
         )?;
     }
-    let t17 = spread(&runs, &c17, |o| {
+    // The later robot's settle time per seed; a seed where one never settles has none.
+    let settle17 = spread(&runs, &c17, |o| {
         o.summary
             .robots
             .iter()
-            .map(|r| r.time_to_goal_s.unwrap_or(f64::NAN))
+            .map(|r| r.time_to_goal_s.unwrap_or(f64::INFINITY))
             .fold(f64::NEG_INFINITY, f64::max)
     });
+    let t17 = Spread(
+        settle17
+            .0
+            .iter()
+            .copied()
+            .filter(|t| t.is_finite())
+            .collect(),
+    );
+    let late = t17.median() > 28.0;
     t.row(
         "Fig 17 / Table 4 (pool)",
         "time until both robots stay within 5 cm of their ends (settle and stay), against the 28 s expected",
         "32.66 s (+16.64 %)",
         &format!(
-            "{} ({} %)",
+            "{} ({} %); settled on {} of {} seeds",
             t17.show(1.0, 1, " s"),
-            format_args!("{:+.1}", 100.0 * (t17.median() / 28.0 - 1.0))
+            format_args!("{:+.1}", 100.0 * (t17.median() / 28.0 - 1.0)),
+            t17.0.len(),
+            settle17.0.len()
         ),
-        Mark::within(t17.median(), 32.66, t17.median() > 28.0),
-        "later than the schedule, as the paper's",
+        Mark::within(t17.median(), 32.66, late),
+        if late {
+            "later than the schedule, as the paper's"
+        } else {
+            "on schedule: our pool's currents are milder than the paper's (see below)"
+        },
         &c17,
     )?;
     let cm = Case::new(MAIN_JOB);
@@ -780,15 +793,17 @@ fn main() -> Result<()> {
                 hold.0.len(),
                 path.show(1.0, 3, " m")
             ),
-            if hold.median() <= tol {
+            if within.0.len() == hold.0.len() {
                 Mark::Yes
             } else {
                 Mark::Near
             },
-            if tol < 0.02 {
-                "calm water"
+            if within.0.len() == hold.0.len() {
+                "every seed within the target"
+            } else if label.contains("camera") {
+                "the robots act on the camera loop's estimates, whose noise keeps them moving"
             } else {
-                "the x_jets drive has no depth authority: ~1–2 cm of it is depth drift"
+                "a seed over the target is a robot dodging the obstacle on its way back (it bounces at its end) after the stop"
             },
             &case,
         )?;

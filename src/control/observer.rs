@@ -395,34 +395,27 @@ mod tests {
         let mut obs =
             DisturbanceObserver::new(OffsetFree::Integral, noise(1e-4, 1e-4), 2.0, [0.5; 3], 0);
         let p = params();
-        let mut last = Vector3::zeros();
-        for _ in 0..10 {
-            last = obs
-                .update(
-                    &p,
-                    2,
-                    &Vector3::new(0.1, -0.2, 0.0),
-                    &Vector3::zeros(),
-                    &Vector3::zeros(),
-                    &Vector3::zeros(),
-                    0.1,
-                )
-                .disturbance_n;
-        }
+        // A robot held (0.1, −0.2) m off the reference for `steps` steps.
+        let mut run = |steps: usize| {
+            let mut last = Vector3::zeros();
+            for _ in 0..steps {
+                last = obs
+                    .update(
+                        &p,
+                        2,
+                        &Vector3::new(0.1, -0.2, 0.0),
+                        &Vector3::zeros(),
+                        &Vector3::zeros(),
+                        &Vector3::zeros(),
+                        0.1,
+                    )
+                    .disturbance_n;
+            }
+            last
+        };
+        let last = run(10);
         assert!((last.x - 0.2).abs() < 1e-12 && (last.y + 0.4).abs() < 1e-12);
-        for _ in 0..100 {
-            last = obs
-                .update(
-                    &p,
-                    2,
-                    &Vector3::new(0.1, -0.2, 0.0),
-                    &Vector3::zeros(),
-                    &Vector3::zeros(),
-                    &Vector3::zeros(),
-                    0.1,
-                )
-                .disturbance_n;
-        }
+        let last = run(100);
         assert_eq!((last.x, last.y), (0.5, -0.5));
     }
 }
