@@ -803,7 +803,7 @@ fn main() -> Result<()> {
             } else if label.contains("camera") {
                 "the robots act on the camera loop's estimates, whose noise keeps them moving"
             } else {
-                "a seed over the target is a robot dodging the obstacle on its way back (it bounces at its end) after the stop"
+                "over the target on some seeds: a ~5 cm depth error of the x_jets robots (seed 10) or a dodge of the obstacle coming back after its bounce (Fig 17 seeds 7, 9)"
             },
             &case,
         )?;
