@@ -346,10 +346,19 @@ fn load_or_report(
     seed: Option<u64>,
     set: &[Override],
 ) -> Result<Model, ExitCode> {
-    load(file, seed, set).map_err(|e| {
+    let model = load(file, seed, set).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(EXIT_BAD_INPUT)
-    })
+    })?;
+    print_warnings(&model);
+    Ok(model)
+}
+
+/// The scenario's warnings on stderr, one `warning: FILE:LINE:COL: FIELD: MESSAGE` per line.
+fn print_warnings(model: &Model) {
+    for w in model.warnings() {
+        eprintln!("warning: {w}");
+    }
 }
 
 fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
@@ -357,7 +366,10 @@ fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
     for f in files {
         // Loading validates every variant too.
         match Model::load_with(f, set) {
-            Ok(m) => println!("{}: ok ({})", f.display(), m.name()),
+            Ok(m) => {
+                print_warnings(&m);
+                println!("{}: ok ({})", f.display(), m.name());
+            }
             Err(e) => {
                 eprintln!("error: {e}");
                 bad = true;

@@ -19,7 +19,7 @@ pub use folder::{
 
 pub use estimates::{read_estimates, EstimateRow, ESTIMATES_HEADER};
 pub use tracker::{read_tracker, TrackerRow, TrackerStatus, TRACKER_HEADER};
-pub use trajectory::{read_trajectory, RowKind, TrajectoryRow, TRAJECTORY_HEADER};
+pub use trajectory::{read_trajectory, RowKind, TrajectoryRow, JET_COUNT, TRAJECTORY_HEADER};
 
 use std::fs::{self, File};
 use std::io::Write;

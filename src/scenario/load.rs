@@ -193,9 +193,23 @@ impl fmt::Display for IssueOrigin {
     }
 }
 
+/// How bad a [`ScenarioIssue`] is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default)]
+pub enum Severity {
+    /// The scenario cannot run: loading fails.
+    #[default]
+    Error,
+    /// It runs, but probably not as meant (a camera that misses part of the pool, …): loading
+    /// succeeds and the warning is kept ([`crate::model::Model::warnings`]; the CLI prints it as
+    /// `warning: …`).
+    Warning,
+}
+
 /// One located problem; displays as `FILE:LINE:COL: FIELD: MESSAGE` (or `--set ARG: FIELD: MESSAGE`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ScenarioIssue {
+    /// Error or warning.
+    pub severity: Severity,
     /// Where it is.
     pub origin: IssueOrigin,
     /// Dotted field path with 0-based indices (`robots[1].plant.mass_kg`); `(syntax)` for a
@@ -248,9 +262,18 @@ impl ScenarioError {
     }
 }
 
-/// Read, override and validate the scenario at `path` (at most [`MAX_SCENARIO_BYTES`] of it:
-/// a larger file, or an endless one like `/dev/zero`, is refused without reading it all).
+/// Read, override and validate the scenario at `path` (its warnings are dropped).
 pub fn load_scenario(path: &Path, overrides: &[Override]) -> Result<Scenario, ScenarioError> {
+    load_scenario_with_warnings(path, overrides).map(|(s, _)| s)
+}
+
+/// Read, override and validate the scenario at `path` (at most [`MAX_SCENARIO_BYTES`] of it:
+/// a larger file, or an endless one like `/dev/zero`, is refused without reading it all); with
+/// it come its located warnings ([`Severity::Warning`], in file order).
+pub fn load_scenario_with_warnings(
+    path: &Path,
+    overrides: &[Override],
+) -> Result<(Scenario, Vec<ScenarioIssue>), ScenarioError> {
     use std::io::Read;
     let io = |source| ScenarioError::Io {
         path: path.to_path_buf(),
@@ -262,18 +285,29 @@ pub fn load_scenario(path: &Path, overrides: &[Override]) -> Result<Scenario, Sc
         .take(MAX_SCENARIO_BYTES + 1)
         .read_to_string(&mut text)
         .map_err(io)?;
-    load_scenario_str(&text, &path.display().to_string(), overrides)
+    load_scenario_str_with_warnings(&text, &path.display().to_string(), overrides)
 }
 
 /// Most located problems one load reports (the rest are counted in a last line).
 pub const MAX_REPORTED_ISSUES: usize = 100;
 
-/// Parse, override and validate scenario `text`; `file_label` names it in errors.
+/// Parse, override and validate scenario `text`; `file_label` names it in errors (its
+/// warnings are dropped).
 pub fn load_scenario_str(
     text: &str,
     file_label: &str,
     overrides: &[Override],
 ) -> Result<Scenario, ScenarioError> {
+    load_scenario_str_with_warnings(text, file_label, overrides).map(|(s, _)| s)
+}
+
+/// Parse, override and validate scenario `text`; `file_label` names it in errors; with the
+/// scenario come its located warnings ([`Severity::Warning`], in file order).
+pub fn load_scenario_str_with_warnings(
+    text: &str,
+    file_label: &str,
+    overrides: &[Override],
+) -> Result<(Scenario, Vec<ScenarioIssue>), ScenarioError> {
     if text.len() as u64 > MAX_SCENARIO_BYTES {
         return Err(invalid(vec![ScenarioIssue {
             origin: IssueOrigin::File {
@@ -286,6 +320,7 @@ pub fn load_scenario_str(
                 "the file is larger than {MAX_SCENARIO_BYTES} bytes (1 MiB), the most a scenario \
                  may hold"
             ),
+            severity: Severity::Error,
         }]));
     }
     let spanned = match Document::parse(text.to_string()) {
@@ -294,6 +329,7 @@ pub fn load_scenario_str(
             let offset = e.span().map_or(0, |s| s.start);
             let (line, column) = line_column(text, offset);
             return Err(invalid(vec![ScenarioIssue {
+                severity: Severity::Error,
                 origin: IssueOrigin::File {
                     file: file_label.to_string(),
                     line,
@@ -324,6 +360,7 @@ pub fn load_scenario_str(
         match applied {
             Ok(segs) => ctx.overrides.push((o.to_string(), segs)),
             Err(message) => issues.push(ScenarioIssue {
+                severity: Severity::Error,
                 origin: IssueOrigin::Set { arg: o.to_string() },
                 field: o.path.clone(),
                 message,
@@ -354,8 +391,9 @@ pub fn load_scenario_str(
 
     let mut located: Vec<ScenarioIssue> = validate(&scenario)
         .into_iter()
-        .map(|issue| ctx.semantic_issue(&issue))
+        .map(|issue| ctx.semantic_issue(&issue, Severity::Error))
         .collect();
+    // File issues by position, then `--set` issues; the sort is stable.
     if located.is_empty() {
         // Every variant must make a valid scenario too; its problems are located at the
         // `set` entry that caused them.
@@ -366,9 +404,13 @@ pub fn load_scenario_str(
         }
     }
     if located.is_empty() {
-        Ok(scenario)
+        let mut warnings: Vec<ScenarioIssue> = super::warnings(&scenario)
+            .into_iter()
+            .map(|issue| ctx.semantic_issue(&issue, Severity::Warning))
+            .collect();
+        warnings.sort_by(|a, b| a.origin.cmp(&b.origin));
+        Ok((scenario, warnings))
     } else {
-        // File issues by position, then `--set` issues; the sort is stable.
         located.sort_by(|a, b| a.origin.cmp(&b.origin));
         Err(invalid(capped(located, file_label)))
     }
@@ -391,6 +433,7 @@ fn capped(mut issues: Vec<ScenarioIssue>, file_label: &str) -> Vec<ScenarioIssue
             origin,
             field: "(more)".to_string(),
             message: format!("and {more} more problems"),
+            severity: Severity::Error,
         });
     }
     issues
@@ -833,15 +876,17 @@ impl Locator<'_> {
             field
         };
         ScenarioIssue {
+            severity: Severity::Error,
             origin: self.origin(&segs, target, span),
             field,
             message: short_numbers(&human.message),
         }
     }
 
-    fn semantic_issue(&self, issue: &FieldIssue) -> ScenarioIssue {
+    fn semantic_issue(&self, issue: &FieldIssue, severity: Severity) -> ScenarioIssue {
         let segs = parse_path(&issue.path).unwrap_or_default();
         ScenarioIssue {
+            severity,
             origin: self.origin(&segs, Target::Value, None),
             field: issue.path.clone(),
             message: short_numbers(&issue.message),
@@ -892,6 +937,7 @@ impl Locator<'_> {
                 origin: IssueOrigin::Set { arg: String::new() },
                 field: "(scenario)".to_string(),
                 message: source.to_string(),
+                severity: Severity::Error,
             }],
             ScenarioError::Invalid { issues } => issues,
         };
@@ -903,6 +949,7 @@ impl Locator<'_> {
                     origin: self.origin(&segs, Target::Value, None),
                     field: issue.field.clone(),
                     message: format!("{} (in variant `{}`)", issue.message, v.name),
+                    severity: Severity::Error,
                 }
             })
             .collect()
