@@ -15,8 +15,8 @@ use shoal::Model;
 #[derive(Parser)]
 #[command(name = "shoal", version, about)]
 struct Cli {
-    /// Print nothing but errors.
-    #[arg(long, short, global = true)]
+    /// Print nothing but errors (not with -v).
+    #[arg(long, short, global = true, conflicts_with = "verbose")]
     quiet: bool,
     /// More log output (-v info, -vv debug, -vvv trace).
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
@@ -213,7 +213,7 @@ fn main() -> ExitCode {
                     }
                 }
                 Err(e) => {
-                    eprintln!("error: {}: {e}", file.display());
+                    report_error(&format!("{}: {e}", file.display()));
                     match &e {
                         shoal::run::RunError::Output(o) => folder_exit(o),
                         _ => ExitCode::FAILURE,
@@ -264,7 +264,7 @@ fn main() -> ExitCode {
             match run(&model, out, cli.quiet, &outputs, &interrupt) {
                 Ok(code) => code,
                 Err(e) => {
-                    eprintln!("error: {e:#}");
+                    report_error(&format!("{e:#}"));
                     match e.downcast_ref::<shoal::output::OutputError>() {
                         Some(o) => folder_exit(o),
                         None => ExitCode::FAILURE,
@@ -280,7 +280,7 @@ fn plot(dir: &std::path::Path, wait: bool, quiet: bool) -> ExitCode {
     let folder = match shoal::output::RunFolder::open(dir, wait) {
         Ok(f) => f,
         Err(e) => {
-            eprintln!("error: cannot plot {}: {e}", dir.display());
+            report_error(&format!("cannot plot {}: {e}", dir.display()));
             return match e {
                 shoal::output::OutputError::InUse { .. } => ExitCode::FAILURE,
                 _ => ExitCode::from(EXIT_BAD_INPUT),
@@ -299,13 +299,21 @@ fn plot(dir: &std::path::Path, wait: bool, quiet: bool) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: cannot plot {}: {e}", dir.display());
+            report_error(&format!("cannot plot {}: {e}", dir.display()));
             if e.is_bad_input() {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {
                 ExitCode::FAILURE
             }
         }
+    }
+}
+
+/// Print `message` to stderr with `error: ` before each of its lines, so that every problem of
+/// a multi-problem report reads (and greps) the same.
+fn report_error(message: &str) {
+    for line in message.lines() {
+        eprintln!("error: {line}");
     }
 }
 
@@ -347,7 +355,7 @@ fn load_or_report(
     set: &[Override],
 ) -> Result<Model, ExitCode> {
     let model = load(file, seed, set).map_err(|e| {
-        eprintln!("error: {e}");
+        report_error(&e.to_string());
         ExitCode::from(EXIT_BAD_INPUT)
     })?;
     print_warnings(&model);
@@ -371,7 +379,7 @@ fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
                 println!("{}: ok ({})", f.display(), m.name());
             }
             Err(e) => {
-                eprintln!("error: {e}");
+                report_error(&e.to_string());
                 bad = true;
             }
         }
@@ -386,7 +394,7 @@ fn validate(files: &[PathBuf], set: &[Override]) -> ExitCode {
 fn check(args: CheckArgs, quiet: bool) -> ExitCode {
     use shoal::check::{self, CheckOptions};
     let bad = |e: &dyn std::fmt::Display| {
-        eprintln!("error: {e}");
+        report_error(&e.to_string());
         ExitCode::from(EXIT_BAD_INPUT)
     };
     let seeds = match args.seeds.as_deref().map(check::parse_seeds).transpose() {
@@ -437,30 +445,30 @@ fn check(args: CheckArgs, quiet: bool) -> ExitCode {
     if !quiet {
         print!("{}", report.table());
     }
-    if let Some(path) = &args.junit {
-        let xml = check::junit::junit_xml(&report);
-        if let Err(e) = shoal::output::write_atomic(path, xml.as_bytes()) {
-            return bad(&e);
-        }
-    }
     let unfinished = report.unfinished();
     if unfinished > 0 {
         eprintln!(
             "interrupted: {unfinished} case(s) did not finish (marked ERROR or FAIL `complete`)"
         );
     }
-    match check::write_repros(&report, &args.repro, Some(&interrupt)) {
-        Ok(dirs) => {
-            if !quiet {
-                for d in dirs {
-                    println!(
-                        "repro: {}/ (replay.sh, violation.json, violation.png)",
-                        d.display()
-                    );
-                }
-            }
-        }
+    // The repros first: the JUnit file names their replay.sh.
+    let repros = match check::write_repros(&report, &args.repro, Some(&interrupt)) {
+        Ok(dirs) => dirs,
         Err(e) => return bad(&e),
+    };
+    if !quiet {
+        for d in &repros {
+            println!(
+                "repro: {}/ (replay.sh, violation.json, violation.png)",
+                d.display()
+            );
+        }
+    }
+    if let Some(path) = &args.junit {
+        let xml = check::junit::junit_xml(&report, &options.overrides, &repros);
+        if let Err(e) = shoal::output::write_atomic(path, xml.as_bytes()) {
+            return bad(&e);
+        }
     }
     tracing::info!(wall_time_s = started.elapsed().as_secs_f64(), "check done");
     if report.passed() {

@@ -69,7 +69,8 @@ pub struct Summary {
     pub seed: u64,
     /// How the run ended.
     pub status: RunStatus,
-    /// True only when the whole duration was simulated.
+    /// True only when the whole duration was simulated: always `status == Complete`, kept as a
+    /// boolean for shell checks (`jq -e .complete summary.json`).
     pub complete: bool,
     /// Why the run stopped early, if it did.
     pub stop_reason: Option<String>,

@@ -1,11 +1,61 @@
 //! JUnit XML of a check, as GitHub Actions' and GitLab's test reports read it: one `<testsuite>`
 //! per scenario file, one `<testcase>` per case, a `<failure>` naming the metric, value, limit,
-//! pair and time of each failing case, every assertion in `<system-out>`.
+//! pair and time of each failing case, every assertion in `<system-out>` after the command
+//! that replays the case (its repro's `replay.sh`, or `shoal run` with the file, seed and every
+//! `--set`).
 
 use std::fmt::Write as _;
+use std::path::PathBuf;
 
 use super::assertions::Outcome;
-use super::{CaseResult, CheckReport};
+use super::{case_dir_name, CaseResult, CheckReport};
+use crate::scenario::Override;
+
+/// `s` quoted for a POSIX shell (single quotes; a `'` inside as `'\''`), bare when it is made
+/// only of characters no shell treats specially.
+pub fn shell_quote(s: &str) -> String {
+    let plain = !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c));
+    if plain {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// The shell command that replays case `r`: `sh <repro>/replay.sh` when its repro folder is
+/// among `repros`, else `shoal run FILE --seed N --set …` with the check's `overrides` (a
+/// variant's outputs then land in the run folder's subfolder of that name).
+pub fn replay_line(r: &CaseResult, overrides: &[Override], repros: &[PathBuf]) -> String {
+    let dir_name = case_dir_name(&r.case.key);
+    if let Some(dir) = repros.iter().find(|d| {
+        d.file_name()
+            .is_some_and(|n| n.to_string_lossy() == dir_name)
+    }) {
+        return format!(
+            "sh {}",
+            shell_quote(&dir.join("replay.sh").display().to_string())
+        );
+    }
+    let mut line = format!(
+        "shoal run {} --seed {}",
+        shell_quote(&r.case.file.display().to_string()),
+        r.case.seed
+    );
+    for o in overrides {
+        line.push_str(" --set ");
+        line.push_str(&shell_quote(&format!("{}={}", o.path, o.value)));
+    }
+    if let Some(v) = &r.case.variant {
+        let _ = write!(
+            line,
+            " (variant `{v}`: its outputs in OUT/{})",
+            crate::run::variant_dir_name(v)
+        );
+    }
+    line
+}
 
 /// `text` escaped for XML 1.0 attribute values and character data; characters XML 1.0 cannot
 /// carry (most control characters) become U+FFFD.
@@ -37,8 +87,9 @@ fn secs(t: f64) -> String {
     format!("{:.3}", t.max(0.0))
 }
 
-/// The report as a JUnit XML document.
-pub fn junit_xml(report: &CheckReport) -> String {
+/// The report as a JUnit XML document; `overrides` are the check's `--set`s and `repros` the
+/// repro folders written, for each case's replay command.
+pub fn junit_xml(report: &CheckReport, overrides: &[Override], repros: &[PathBuf]) -> String {
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     let total_failed = report.results.iter().filter(|r| is_failure(r)).count();
     let total_errors = report.results.iter().filter(|r| r.error.is_some()).count();
@@ -60,7 +111,7 @@ pub fn junit_xml(report: &CheckReport) -> String {
                 .iter()
                 .take_while(|r| &r.case.file == file)
                 .count();
-        suite(&mut x, &report.results[start..end]);
+        suite(&mut x, &report.results[start..end], overrides, repros);
         start = end;
     }
     x.push_str("</testsuites>\n");
@@ -71,7 +122,7 @@ fn is_failure(r: &CaseResult) -> bool {
     r.error.is_none() && !r.passed()
 }
 
-fn suite(x: &mut String, cases: &[CaseResult]) {
+fn suite(x: &mut String, cases: &[CaseResult], overrides: &[Override], repros: &[PathBuf]) {
     let Some(first) = cases.first() else { return };
     let failures = cases.iter().filter(|r| is_failure(r)).count();
     let errors = cases.iter().filter(|r| r.error.is_some()).count();
@@ -121,8 +172,10 @@ fn suite(x: &mut String, cases: &[CaseResult]) {
             }
         }
         let mut out: Vec<String> = vec![format!(
-            "{} (seed {}): replay with `shoal run <scenario.toml> --seed {}`",
-            r.case.key, r.case.seed, r.case.seed
+            "{} (seed {}): replay with: {}",
+            r.case.key,
+            r.case.seed,
+            replay_line(r, overrides, repros)
         )];
         out.extend(r.assertions.iter().map(|a| a.message()));
         let _ = writeln!(
@@ -147,5 +200,14 @@ mod tests {
         );
         assert_eq!(escape("x\ny"), "x&#10;y");
         assert_eq!(text("x\ny<"), "x\ny&lt;");
+    }
+
+    #[test]
+    fn shell_quote_leaves_plain_words_and_quotes_the_rest() {
+        assert_eq!(shell_quote("scenarios/a.toml"), "scenarios/a.toml");
+        assert_eq!(shell_quote("duration_s=2"), "duration_s=2");
+        assert_eq!(shell_quote("a b"), "'a b'");
+        assert_eq!(shell_quote("it's"), "'it'\\''s'");
+        assert_eq!(shell_quote(""), "''");
     }
 }

@@ -262,7 +262,59 @@ impl CheckReport {
             self.results.len() - failed,
             failed
         ));
+        out.push_str(&self.closing_lines());
         out
+    }
+
+    /// The table's last lines: the slowest cases (what to shard or shorten first) and the
+    /// tightest margin of any measured assertion (what fails first when something regresses).
+    fn closing_lines(&self) -> String {
+        let mut out = String::new();
+        let mut slow: Vec<&CaseResult> = self.results.iter().collect();
+        slow.sort_by(|a, b| {
+            b.wall_time_s
+                .total_cmp(&a.wall_time_s)
+                .then_with(|| a.case.key.cmp(&b.case.key))
+        });
+        if !slow.is_empty() {
+            let names: Vec<String> = slow
+                .iter()
+                .take(3)
+                .map(|r| format!("{} {:.1} s", r.case.key, r.wall_time_s))
+                .collect();
+            out.push_str(&format!("slowest: {}\n", names.join(", ")));
+        }
+        if let Some((r, a, _)) = self.tightest_margin() {
+            out.push_str(&format!(
+                "tightest margin: {} {} {} (limit {})\n",
+                r.case.key,
+                a.metric,
+                a.value_text(),
+                a.limit_text()
+            ));
+        }
+        out
+    }
+
+    /// The measured assertion (metres or seconds; counts have no margin to speak of) closest
+    /// to its limit, relative to the limit (absolute where the limit is 0): its case, the
+    /// assertion and the margin (negative: failing).
+    pub fn tightest_margin(&self) -> Option<(&CaseResult, &AssertionResult, f64)> {
+        self.results
+            .iter()
+            .flat_map(|r| r.assertions.iter().map(move |a| (r, a)))
+            .filter(|(_, a)| matches!(a.unit, "m" | "s") && a.outcome != Outcome::Skip)
+            .filter_map(|(r, a)| {
+                let v = a.value?;
+                let margin = if a.bound == ">=" {
+                    v - a.limit
+                } else {
+                    a.limit - v
+                };
+                let scale = if a.limit == 0.0 { 1.0 } else { a.limit.abs() };
+                Some((r, a, margin / scale))
+            })
+            .min_by(|x, y| x.2.total_cmp(&y.2))
     }
 
     /// Cases the check was interrupted before they finished.

@@ -443,3 +443,75 @@ fn every_shipped_scenario_meets_its_limits() {
     assert_eq!(cases.len(), 14 * 3);
     assert!(cases.iter().all(|c| c.3.is_none()));
 }
+
+/// Issue 16: JUnit's `system-out` said ``replay with `shoal run <scenario.toml> --seed 0` ``,
+/// which cannot be pasted. Each case now names its real command (the repro's `replay.sh`, or
+/// the file, seed and every `--set`), and running it as written replays the case; the table
+/// ends with the slowest cases and the tightest margin.
+#[test]
+fn junit_replay_commands_run_as_written_and_the_table_ends_with_slowest_and_tightest() {
+    let dir = tempfile::tempdir().unwrap();
+    let repro = dir.path().join("repro");
+    let junit = dir.path().join("report.xml");
+    let out = check_cmd(
+        &["--junit", junit.to_str().unwrap(), "--seeds", "1..2"],
+        &[
+            repo("scenarios/crossing_obstacle.toml"),
+            repo("tests/must_fail/crossing_no_avoidance.toml"),
+        ],
+        &repro,
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    let table = text(&out.stdout);
+    assert!(table.contains("\nslowest: "), "{table}");
+    assert!(
+        table.contains("\ntightest margin: crossing_no_avoidance-seed1 min_clearance_m"),
+        "{table}"
+    );
+    let xml = std::fs::read_to_string(&junit).unwrap();
+    let commands: Vec<String> = xml
+        .split("replay with: ")
+        .skip(1)
+        .map(|rest| {
+            rest[..rest.find('\n').unwrap()]
+                .replace("&apos;", "'")
+                .replace("&quot;", "\"")
+                .replace("&amp;", "&")
+        })
+        .collect();
+    assert_eq!(commands.len(), 2, "{xml}");
+    assert!(commands[0].starts_with("shoal run "), "{}", commands[0]);
+    assert!(commands[0].contains("crossing_obstacle.toml --seed 1"));
+    assert!(
+        commands[1].starts_with("sh ") && commands[1].ends_with("replay.sh"),
+        "{}",
+        commands[1]
+    );
+    let bin = env!("CARGO_BIN_EXE_shoal");
+    for (k, c) in commands.iter().enumerate() {
+        // As pasted into a shell, with `shoal` on the PATH's place taken by this build.
+        let line = match c.strip_prefix("shoal ") {
+            Some(rest) => format!("'{bin}' {rest} --quiet --no-plots --out out{k}"),
+            None => format!("{c} --quiet --no-plots"),
+        };
+        let run = std::process::Command::new("sh")
+            .args(["-c", &line])
+            .current_dir(dir.path())
+            .env("SHOAL", bin)
+            .output()
+            .unwrap();
+        assert_eq!(run.status.code(), Some(0), "{line}: {}", text(&run.stderr));
+    }
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("out0/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(s["seed"], 1);
+    let replayed = repro.join("crossing_no_avoidance-seed1/replay/summary.json");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(replayed).unwrap()).unwrap();
+    assert!(
+        s["contacts"].as_u64().unwrap() > 0,
+        "the failing case replays its contacts"
+    );
+}

@@ -334,3 +334,32 @@ pub(crate) fn qp_problem(d: &serde_json::Value) -> QpParts {
         .collect();
     (p, q, a, b, cones)
 }
+
+/// Issue 16: `-q` with `-v` was accepted (and meant nothing clear); it is a usage error.
+#[test]
+fn quiet_with_verbose_is_a_usage_error() {
+    let out = shoal()
+        .args(["-q", "-v", "validate", "scenarios/single_line.toml"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("cannot be used with"), "{stderr}");
+}
+
+/// Issue 16: of a multi-problem report only the first line said `error:`; every line does.
+#[test]
+fn every_line_of_a_multi_problem_report_says_error() {
+    let out = shoal()
+        .args(["validate", "tests/bad/duplicate_ids.toml"])
+        .args(["--set", "duration_s=-1", "--set", "control_period_s=0"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = stderr.lines().collect();
+    assert!(lines.len() >= 3, "{stderr}");
+    assert!(lines.iter().all(|l| l.starts_with("error: ")), "{stderr}");
+}
