@@ -14,6 +14,7 @@
 mod camera_loop;
 mod estimator;
 mod frame_source;
+mod mask;
 mod noisy;
 pub mod render;
 pub mod synthetic;

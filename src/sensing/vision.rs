@@ -10,9 +10,10 @@
 //! 2. **Threshold** each window to a binary image: marker pixels by hue (nearest palette hue,
 //!    within `hue_tolerance_deg`), saturation and value; obstacle pixels by a low value.
 //! 3. **Morphological cleaning:** opening (removes grout lines, noise, thin legs) then closing
-//!    (fills highlights), `imageproc::morphology`.
-//! 4. **Connected components** (`imageproc::region_labelling`, 8-connected): area, bounding box
-//!    and a sub-pixel centroid weighted by each pixel's soft membership.
+//!    (fills highlights), with a square structuring element (`mask`: what
+//!    `imageproc::morphology` gives with `Norm::LInf`, without its distance transforms).
+//! 4. **Connected components** (8-connected, `mask`: numbered as `imageproc::region_labelling`
+//!    numbers them): area and a sub-pixel centroid weighted by each pixel's soft membership.
 //! 5. **Checks:** the blob's area against the area the camera model expects at the body's depth,
 //!    and the normalised cross-correlation of its soft membership with a disc **template** of the
 //!    expected radius (`imageproc::template_matching`; templates are drawn once per radius).
@@ -29,12 +30,10 @@
 use std::collections::BTreeMap;
 
 use image::{GrayImage, Luma, RgbImage};
-use imageproc::distance_transform::Norm;
-use imageproc::morphology::{close_mut, open_mut};
-use imageproc::region_labelling::{connected_components, Connectivity};
 use imageproc::template_matching::{match_template, MatchTemplateMethod};
 use nalgebra::{Vector2, Vector3};
 
+use super::mask::Mask;
 use super::CameraModel;
 use crate::scenario::TrackerConfig;
 
@@ -183,33 +182,52 @@ struct Projected {
 pub struct Tracker {
     cfg: TrackerConfig,
     palette_hue_deg: Vec<f64>,
+    /// Pixels whose brightest channel is above this are neither dark nor grey enough for an
+    /// obstacle, even softly (1.5 × the larger of the two value thresholds).
+    dark_above: u8,
     /// Disc templates by radius in quarter pixels.
     templates: BTreeMap<u32, GrayImage>,
 }
 
 /// Hue (deg, [0, 360)), saturation and value (0–1) of a pixel.
+#[cfg(test)]
 fn hsv(p: [u8; 3]) -> (f64, f64, f64) {
-    let r = p[0] as f64 / 255.0;
-    let g = p[1] as f64 / 255.0;
-    let b = p[2] as f64 / 255.0;
+    let (s, v) = saturation_value(p);
+    (hue(p), s, v)
+}
+
+/// Saturation and value (0–1) of a pixel.
+fn saturation_value(p: [u8; 3]) -> (f64, f64) {
+    let max = p[0].max(p[1]).max(p[2]);
+    let min = p[0].min(p[1]).min(p[2]);
+    let (max, min) = (f64::from(max) / 255.0, f64::from(min) / 255.0);
+    let s = if max > 0.0 { (max - min) / max } else { 0.0 };
+    (s, max)
+}
+
+/// Hue of a pixel, deg, [0, 360).
+fn hue(p: [u8; 3]) -> f64 {
+    let [r, g, b] = p.map(|c| f64::from(c) / 255.0);
     let max = r.max(g).max(b);
-    let min = r.min(g).min(b);
-    let d = max - min;
-    let s = if max > 0.0 { d / max } else { 0.0 };
-    let h = if d <= 0.0 {
+    let d = max - r.min(g).min(b);
+    if d <= 0.0 {
         0.0
     } else if max == r {
-        60.0 * ((g - b) / d).rem_euclid(6.0)
+        // (g − b) / d is within [−1, 1]: its Euclidean remainder by 6 is one addition.
+        let x = (g - b) / d;
+        60.0 * if x < 0.0 { x + 6.0 } else { x }
     } else if max == g {
         60.0 * ((b - r) / d + 2.0)
     } else {
         60.0 * ((r - g) / d + 4.0)
-    };
-    (h, s, max)
+    }
 }
 
+/// Distance between hues `a` and `b` in [0, 360), deg.
 fn hue_distance_deg(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(360.0);
+    // a − b is within (−360, 360): its Euclidean remainder by 360 is one addition.
+    let x = a - b;
+    let d = if x < 0.0 { x + 360.0 } else { x };
     d.min(360.0 - d)
 }
 
@@ -217,10 +235,15 @@ impl Tracker {
     /// A tracker for `config` (validated).
     pub fn new(config: &TrackerConfig) -> Self {
         let cfg = config.clone();
-        let palette_hue_deg = cfg.marker_palette_rgb.iter().map(|c| hsv(*c).0).collect();
+        let palette_hue_deg = cfg.marker_palette_rgb.iter().map(|c| hue(*c)).collect();
+        // The soft membership fades to 0 at 1.5 × each threshold (`classify`): the largest
+        // byte that can still count, and a margin of one for rounding.
+        let fade_end = 1.5 * cfg.dark_max_value.max(cfg.grey_max_value) * 255.0;
+        let dark_above = (fade_end.ceil() + 1.0).clamp(0.0, 255.0) as u8;
         Self {
             cfg,
             palette_hue_deg,
+            dark_above,
             templates: BTreeMap::new(),
         }
     }
@@ -271,7 +294,11 @@ impl Tracker {
     fn classify(&self, p: [u8; 3], appearance: Appearance) -> (bool, f64) {
         match appearance {
             Appearance::Dark => {
-                let (_, s, v) = hsv(p);
+                // Far too bright for either test (most of the water): no division needed.
+                if p[0].max(p[1]).max(p[2]) > self.dark_above {
+                    return (false, 0.0);
+                }
+                let (s, v) = saturation_value(p);
                 // 1 at and below a threshold, fading to 0 at 1.5× it: shading inside the
                 // body must not pull the centroid, only partly covered edge pixels should.
                 let fade =
@@ -288,11 +315,12 @@ impl Tracker {
                 (yes, soft)
             }
             Appearance::Marker(k) => {
-                let (h, s, v) = hsv(p);
+                let (s, v) = saturation_value(p);
                 let s0 = 0.5 * self.cfg.min_saturation;
                 if s < s0 || v < 0.5 * self.cfg.min_value {
                     return (false, 0.0);
                 }
+                let h = hue(p);
                 let hk = self.palette_hue_deg.get(k).copied().unwrap_or(0.0);
                 if hue_distance_deg(h, hk) > 1.5 * self.cfg.hue_tolerance_deg {
                     return (false, 0.0);
@@ -314,41 +342,34 @@ impl Tracker {
 
     /// Blobs of `appearance` in `rect`: threshold, open, close, components, weighted centroids.
     fn blobs(&self, image: &RgbImage, rect: &Rect, appearance: Appearance) -> Vec<Blob> {
-        let (w, h) = (rect.width(), rect.height());
-        let mut soft = vec![0.0f64; (w * h) as usize];
-        let mut mask = GrayImage::new(w, h);
-        for y in 0..h {
-            for x in 0..w {
-                let p = image.get_pixel(rect.x0 + x, rect.y0 + y).0;
-                let (yes, s) = self.classify(p, appearance);
-                soft[(y * w + x) as usize] = s;
-                if yes {
-                    mask.put_pixel(x, y, Luma([255]));
-                }
-            }
-        }
+        let (w, h) = (rect.width() as usize, rect.height() as usize);
+        let mut soft = vec![0.0f64; w * h];
+        let mut mask = Mask::from_fn(w, h, |x, y| {
+            let p = image.get_pixel(rect.x0 + x as u32, rect.y0 + y as u32).0;
+            let (yes, s) = self.classify(p, appearance);
+            soft[y * w + x] = s;
+            yes
+        });
         let k = self.cfg.morphology_radius_px;
         if k > 0 {
-            open_mut(&mut mask, Norm::LInf, k);
-            close_mut(&mut mask, Norm::LInf, k);
+            mask.open(k);
+            mask.close(k);
         }
-        let labels = connected_components(&mask, Connectivity::Eight, Luma([0u8]));
-        // Σw, Σw·x, Σw·y, count per label.
-        let mut acc: BTreeMap<u32, [f64; 4]> = BTreeMap::new();
-        for (x, y, l) in labels.enumerate_pixels() {
-            let l = l[0];
-            if l == 0 {
-                continue;
-            }
+        let (labels, count) = mask.components();
+        // Σw, Σw·x, Σw·y, count per component.
+        let mut acc = vec![[0.0f64; 4]; count];
+        for (i, l) in labels.iter().enumerate() {
+            let Some(l) = l else { continue };
+            let (x, y) = ((i % w) as u32, (i / w) as u32);
             // Pixels the closing added carry little soft weight: give every mask pixel some.
-            let wgt = soft[(y * w + x) as usize].max(0.05);
-            let a = acc.entry(l).or_insert([0.0; 4]);
+            let wgt = soft[i].max(0.05);
+            let a = &mut acc[*l as usize];
             a[0] += wgt;
             a[1] += wgt * (rect.x0 + x) as f64 + 0.5 * wgt;
             a[2] += wgt * (rect.y0 + y) as f64 + 0.5 * wgt;
             a[3] += 1.0;
         }
-        acc.values()
+        acc.iter()
             .map(|a| Blob {
                 centroid_px: Vector2::new(a[1] / a[0], a[2] / a[0]),
                 area_px: a[3],
@@ -441,27 +462,25 @@ impl Tracker {
         if w == 0 || h == 0 {
             return Vec::new();
         }
-        let mask = GrayImage::from_fn(w, h, |x, y| {
-            let p = image.get_pixel(x * s + s / 2, y * s + s / 2).0;
-            Luma([if self.classify(p, appearance).0 {
-                255
-            } else {
-                0
-            }])
+        let mask = Mask::from_fn(w as usize, h as usize, |x, y| {
+            let p = image
+                .get_pixel(x as u32 * s + s / 2, y as u32 * s + s / 2)
+                .0;
+            self.classify(p, appearance).0
         });
-        let labels = connected_components(&mask, Connectivity::Eight, Luma([0u8]));
-        let mut acc: BTreeMap<u32, [f64; 3]> = BTreeMap::new();
-        for (x, y, l) in labels.enumerate_pixels() {
-            if l[0] != 0 {
-                let a = acc.entry(l[0]).or_insert([0.0; 3]);
+        let (labels, count) = mask.components();
+        let mut acc = vec![[0.0f64; 3]; count];
+        for (i, l) in labels.iter().enumerate() {
+            if let Some(l) = l {
+                let a = &mut acc[*l as usize];
                 a[0] += 1.0;
-                a[1] += x as f64;
-                a[2] += y as f64;
+                a[1] += (i % w as usize) as f64;
+                a[2] += (i / w as usize) as f64;
             }
         }
         let expected = std::f64::consts::PI * radius_px * radius_px / (s * s) as f64;
         let min_count = (self.cfg.area_ratio_range[0] * expected).max(1.0);
-        acc.values()
+        acc.iter()
             .filter(|a| a[0] >= min_count)
             .map(|a| {
                 Vector2::new(

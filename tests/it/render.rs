@@ -155,7 +155,18 @@ fn every_shader_parses_and_validates_with_naga() {
         .iter()
         .map(|e| e.name.as_str())
         .collect();
-    for name in ["vs_scene", "fs_scene", "vs_post", "fs_post"] {
+    for name in [
+        "vs_scene",
+        "fs_bake",
+        "fs_static",
+        "vs_water",
+        "fs_water",
+        "fs_scene",
+        "vs_impostor",
+        "fs_impostor",
+        "vs_fullscreen",
+        "fs_post",
+    ] {
         assert!(entry_points.contains(&name), "camera.wgsl lacks {name}");
     }
 }

@@ -2,8 +2,10 @@
 //! their buffers on the GPU.
 
 use bytemuck::{Pod, Zeroable};
+
+use super::scene::Batches;
 use nalgebra::{Matrix3, Matrix4};
-use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use std::f64::consts::TAU;
 
 /// One mesh vertex: local position and normal.
 #[repr(C)]
@@ -23,6 +25,17 @@ pub(crate) struct Instance {
     pub marker: [f32; 4],
 }
 
+/// camera.wgsl's `PART`s: the static layer's pool floor and walls, dry deck and deep (drawn
+/// once per camera pose), and the bodies (drawn every frame).
+pub(crate) const PART_POOL: usize = 0;
+pub(crate) const PART_DRY: usize = 1;
+pub(crate) const PART_BODIES: usize = 2;
+pub(crate) const PART_DEEP: usize = 3;
+/// The number of parts.
+pub(crate) const PARTS: usize = 4;
+/// The parts of the static layer, in drawing order.
+pub(crate) const STATIC_PARTS: [usize; 3] = [PART_POOL, PART_DRY, PART_DEEP];
+
 /// The materials camera.wgsl knows (`albedo.w`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Material {
@@ -41,12 +54,14 @@ pub(crate) enum Material {
 }
 
 impl Material {
-    /// The scene pipeline (camera.wgsl's `PART`) that draws this material.
+    /// The part of the scene (camera.wgsl's `PART`) that draws this material: the static
+    /// layer's pool, deck and deep, or the bodies.
     pub fn part(self) -> usize {
         match self {
-            Material::Tiles => 0,
-            Material::Deck => 1,
-            Material::Shell | Material::Dark | Material::Obstacle | Material::Abyss => 2,
+            Material::Tiles => PART_POOL,
+            Material::Deck => PART_DRY,
+            Material::Shell | Material::Dark | Material::Obstacle => PART_BODIES,
+            Material::Abyss => PART_DEEP,
         }
     }
 }
@@ -96,9 +111,10 @@ pub(crate) enum MeshKind {
     Quad = 0,
     /// [−½, ½]³, flat faces.
     Box = 1,
-    /// Unit hemisphere z ≥ 0 (the shell, dome up).
+    /// Unit hemisphere z ≥ 0 (the shell, dome up): ray cast in camera.wgsl's `fs_impostor`
+    /// over a screen rectangle (the mesh is that rectangle's corners).
     Dome = 2,
-    /// Unit sphere.
+    /// Unit sphere: ray cast like the dome.
     Sphere = 3,
     /// Unit radius, z in [0, 1], with caps.
     Cylinder = 4,
@@ -117,6 +133,19 @@ pub(crate) const MESH_KINDS: usize = 7;
 /// (legs, the deck) use the plain quad and box: llvmpipe pays for every triangle.
 const PANEL_CELLS: u32 = 16;
 const SLAB_CELLS: u32 = 6;
+/// Sides of the cylinders (the robots' pods, obstacle posts): the polygon's area is 99.4 % of
+/// the circle's.
+const CYLINDER_SEGMENTS: u32 = 32;
+
+/// The meshes drawn as triangles, and those ray cast (spheres and domes).
+pub(crate) const RASTERIZED: [MeshKind; 5] = [
+    MeshKind::Quad,
+    MeshKind::Box,
+    MeshKind::Cylinder,
+    MeshKind::Panel,
+    MeshKind::Slab,
+];
+pub(crate) const RAY_CAST: [MeshKind; 2] = [MeshKind::Dome, MeshKind::Sphere];
 
 /// All meshes in one vertex and one index buffer.
 pub(crate) struct MeshSet {
@@ -182,10 +211,10 @@ impl MeshSet {
         };
         set.push(MeshKind::Quad, quad(1));
         set.push(MeshKind::Box, unit_box(1));
-        // Fine enough that the painted marker's edge is within 0.1 % of a circle.
-        set.push(MeshKind::Dome, sphere_grid(32, 96, FRAC_PI_2));
-        set.push(MeshKind::Sphere, sphere_grid(48, 64, PI));
-        set.push(MeshKind::Cylinder, cylinder(64));
+        // Ray cast: the exact shape whatever the size, two triangles each.
+        set.push(MeshKind::Dome, quad(1));
+        set.push(MeshKind::Sphere, quad(1));
+        set.push(MeshKind::Cylinder, cylinder(CYLINDER_SEGMENTS));
         set.push(MeshKind::Panel, quad(PANEL_CELLS));
         set.push(MeshKind::Slab, unit_box(SLAB_CELLS));
         set
@@ -223,31 +252,6 @@ fn unit_box(cells: u32) -> Builder {
                 p[v] = c - 0.5;
                 (p, n)
             });
-        }
-    }
-    b
-}
-
-/// A latitude–longitude grid on the unit sphere from polar angle 0 to `theta_max`.
-fn sphere_grid(rings: u32, segments: u32, theta_max: f64) -> Builder {
-    let mut b = Builder::new();
-    for i in 0..=rings {
-        let theta = theta_max * f64::from(i) / f64::from(rings);
-        for j in 0..=segments {
-            let phi = TAU * f64::from(j) / f64::from(segments);
-            let p = [
-                theta.sin() * phi.cos(),
-                theta.sin() * phi.sin(),
-                theta.cos(),
-            ];
-            b.vertex(p, p);
-        }
-    }
-    let row = segments + 1;
-    for i in 0..rings {
-        for j in 0..segments {
-            let a = i * row + j;
-            b.quad(a, a + row, a + row + 1, a + 1);
         }
     }
     b
@@ -340,6 +344,41 @@ impl MeshBuffers {
         }
         if !all.is_empty() {
             queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(all));
+        }
+    }
+
+    /// Sets the mesh, instance and index buffers of `pass`.
+    pub fn bind(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_vertex_buffer(0, self.vertices.slice(..));
+        pass.set_vertex_buffer(1, self.instances.slice(..));
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+    }
+
+    /// Draws the instances of the meshes `kinds` of part `part` of `batches`, which are in the
+    /// instance buffer in `batches`' order (parts, then meshes).
+    pub fn draw_part(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        batches: &Batches,
+        part: usize,
+        kinds: &[MeshKind],
+    ) {
+        let mut first_instance: u32 = batches.0[..part]
+            .iter()
+            .flatten()
+            .map(|b| b.len() as u32)
+            .sum();
+        for (kind, batch) in batches.0[part].iter().enumerate() {
+            let n = batch.len() as u32;
+            if n > 0 && kinds.iter().any(|k| *k as usize == kind) {
+                let (first, count, base) = self.ranges[kind];
+                pass.draw_indexed(
+                    first..first + count,
+                    base,
+                    first_instance..first_instance + n,
+                );
+            }
+            first_instance += n;
         }
     }
 }

@@ -17,6 +17,7 @@
 
 mod device;
 mod mesh;
+mod noise;
 mod pipeline;
 mod projection;
 mod scene;
@@ -33,10 +34,11 @@ pub use scene::{
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::scenario::CameraConfig;
+use crate::scenario::{CameraConfig, PoolBounds};
 use crate::sensing::CameraModel;
 use device::{ErrorSink, Gpu};
 use mesh::{Instance, MeshBuffers};
+use noise::SensorNoise;
 use pipeline::Pipelines;
 use projection::HoverDrift;
 use textures::{LensInput, Targets};
@@ -83,10 +85,14 @@ pub struct Renderer {
     meshes: MeshBuffers,
     /// For the current image size.
     targets: Option<Targets>,
+    /// What the static layer in `targets` shows: the camera and pool it was drawn for.
+    baked: Option<(CameraModel, Option<PoolBounds>)>,
     batches: scene::Batches,
     seed: u64,
     drift: HoverDrift,
     water: Water,
+    /// The sensor noise, when the camera has any.
+    noise: Option<SensorNoise>,
 }
 
 // The caller may move the renderer to a worker thread.
@@ -142,10 +148,12 @@ impl Renderer {
             pipelines,
             meshes,
             targets: None,
+            baked: None,
             batches: Default::default(),
             seed,
             drift: HoverDrift::seeded(seed),
             water: Water::seeded(&mut water_rng),
+            noise: SensorNoise::seeded(seed, config.noise_std),
         };
         renderer.warm_up()?;
         Ok(renderer)
@@ -182,8 +190,8 @@ impl Renderer {
             return Err(RenderError::Config("focal length must be > 0".into()));
         }
         self.ensure_targets(width, height);
-        let instances = self.upload_instances(scene, camera);
-        let frame = uniforms::frame_uniform(&self.config, camera, scene, self.seed, &self.water);
+        self.upload_instances(scene, camera);
+        let frame = uniforms::frame_uniform(&self.config, camera, scene, &self.water);
         self.queue
             .write_buffer(&self.pipelines.frame_uniform, 0, bytemuck::bytes_of(&frame));
         let Some(t) = self.targets.as_ref() else {
@@ -194,11 +202,24 @@ impl Renderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("camera frame"),
             });
+        // The static layer is drawn again only when the camera or the pool changed (a UAV's
+        // hover drift moves the camera every frame).
+        let key = (*camera, scene.pool);
+        let rebake = self.baked != Some(key);
+        if rebake {
+            self.pipelines
+                .encode_bake(&mut encoder, t, &self.meshes, &self.batches);
+        }
         self.pipelines
-            .encode_frame(&mut encoder, t, &self.meshes, &self.batches, instances);
+            .encode_frame(&mut encoder, t, &self.meshes, &self.batches);
         t.encode_readback(&mut encoder);
         self.queue.submit([encoder.finish()]);
-        t.read_image(&self.device, &self.errors)
+        // Until this frame is read, the layer is not known to hold anything.
+        self.baked = None;
+        let noise = self.noise.as_ref().map(|n| n.frame(scene.frame_index));
+        let image = t.read_image(&self.device, &self.errors, noise)?;
+        self.baked = Some(key);
+        Ok(image)
     }
 
     /// One frame of a pool with a robot and an obstacle: compiles the shaders now, not in the
@@ -226,12 +247,19 @@ impl Renderer {
             layout: &self.pipelines.post_layout,
             sampler: &self.pipelines.post_sampler,
         });
-        self.targets = Some(Targets::new(&self.device, width, height, lens));
+        self.targets = Some(Targets::new(
+            &self.device,
+            width,
+            height,
+            &self.pipelines.layer_layout,
+            lens,
+        ));
+        self.baked = None;
     }
 
     /// Writes the instances of `scene` (the pool, or the open-water backdrop under `camera`,
-    /// then the bodies); returns their number.
-    fn upload_instances(&mut self, scene: &Scene<'_>, camera: &CameraModel) -> usize {
+    /// then the bodies).
+    fn upload_instances(&mut self, scene: &Scene<'_>, camera: &CameraModel) {
         self.batches.clear();
         let cam = camera.world_from_camera.translation.vector;
         match &scene.pool {
@@ -243,7 +271,6 @@ impl Renderer {
         }
         let all: Vec<Instance> = self.batches.0.iter().flatten().flatten().copied().collect();
         self.meshes.write_instances(&self.device, &self.queue, &all);
-        all.len()
     }
 }
 

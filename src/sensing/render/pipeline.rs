@@ -1,11 +1,14 @@
 //! The shader and its pipelines: camera.wgsl with the effects the camera turns on as override
-//! constants, its bind groups (the frame uniform, the floor tiles, the caustic cells; the linear
-//! scene for the lens pass), one scene pipeline per part of the scene, the lens pass, and the
-//! passes that draw one frame.
+//! constants, its bind groups (the frame uniform, the floor tiles, the caustic cells; the static
+//! layer for the frame pass; the linear scene for the lens pass), the static layer's pipelines
+//! (one per part), the frame's background and bodies, the lens pass, and the passes that draw
+//! the static layer and one frame.
 
-use super::mesh::{Instance, MeshBuffers, Vertex};
+use super::mesh::{
+    Instance, MeshBuffers, Vertex, PART_BODIES, PART_POOL, RASTERIZED, RAY_CAST, STATIC_PARTS,
+};
 use super::scene::Batches;
-use super::textures::{Targets, DEPTH_FORMAT, OUTPUT_FORMAT};
+use super::textures::{Targets, DEPTH_FORMAT, LAYER_FORMAT, OUTPUT_FORMAT};
 use super::uniforms::FrameUniform;
 use crate::scenario::CameraConfig;
 
@@ -13,8 +16,19 @@ const CAMERA_WGSL: &str = include_str!("../../../shaders/camera.wgsl");
 
 /// The pipelines of one camera configuration and the bindings they share.
 pub(super) struct Pipelines {
-    /// Per part of the scene (camera.wgsl's `PART`): pool, deck, bodies.
-    pub scene: [wgpu::RenderPipeline; 3],
+    /// The static layer's pipelines, one per part of [`STATIC_PARTS`] (camera.wgsl's `PART`).
+    pub bake: [wgpu::RenderPipeline; 3],
+    /// The static layer as it is (`fs_static`): finished once with a pinhole lens, the start
+    /// of every frame's linear light with lens distortion.
+    pub static_image: wgpu::RenderPipeline,
+    /// The frame's water: around the floor (no caustics) and over the floor or the deep
+    /// (caustics), inside the frame uniform's rectangles.
+    pub walls: wgpu::RenderPipeline,
+    pub floor: wgpu::RenderPipeline,
+    /// The robots' legs and pods, obstacle posts.
+    pub bodies: wgpu::RenderPipeline,
+    /// The robots' shells and obstacle balls, ray cast.
+    pub spheres: wgpu::RenderPipeline,
     /// The lens pass: only with lens distortion.
     pub post: Option<wgpu::RenderPipeline>,
     /// Bind group 0: the frame uniform, the floor tiles and their sampler, the caustic cells.
@@ -22,6 +36,8 @@ pub(super) struct Pipelines {
     /// Layout of the lens pass's bind group 1 (the linear scene and its sampler).
     pub post_layout: wgpu::BindGroupLayout,
     pub post_sampler: wgpu::Sampler,
+    /// Layout of bind group 2 (the static layer and its depth), read by the frame's draws.
+    pub layer_layout: wgpu::BindGroupLayout,
     /// The [`FrameUniform`] buffer.
     pub frame_uniform: wgpu::Buffer,
 }
@@ -32,7 +48,6 @@ struct Effects {
     caustics: bool,
     water: bool,
     glare: bool,
-    noise: bool,
     /// Radial lens distortion: the scene goes to a linear texture and a lens pass resamples it.
     distorts: bool,
 }
@@ -43,27 +58,40 @@ impl Effects {
             caustics: config.caustics_strength > 0.0,
             water: config.attenuation_per_m.iter().any(|&c| c > 0.0),
             glare: config.glare_strength > 0.0,
-            noise: config.noise_std > 0.0,
             distorts: config.lens_k1 != 0.0 || config.lens_k2 != 0.0,
         }
     }
 
     /// camera.wgsl's override constants for the pipeline of scene part `part`.
-    fn constants(self, part: usize) -> [(&'static str, f64); 6] {
+    fn constants(self, part: usize) -> [(&'static str, f64); 5] {
         let flag = |on: bool| if on { 1.0 } else { 0.0 };
         [
             ("PART", part as f64),
             ("CAUSTICS", flag(self.caustics)),
             ("WATER", flag(self.water)),
             ("GLARE", flag(self.glare)),
-            ("NOISE", flag(self.noise)),
             ("DIRECT", flag(!self.distorts)),
         ]
     }
 }
 
+/// How a scene pipeline draws: its entry points, colour format and depth use.
+struct ScenePass<'a> {
+    /// The vertex entry point: instanced meshes (`vs_scene`, `vs_impostor`), or none.
+    vertex: &'a str,
+    fragment: &'a str,
+    target: wgpu::TextureFormat,
+    /// The depth test, and whether it writes.
+    depth: (wgpu::CompareFunction, bool),
+}
+
+/// Depth-tested as usual: nearer wins.
+const NEARER: (wgpu::CompareFunction, bool) = (wgpu::CompareFunction::Less, true);
+/// Everywhere, leaving the depth as it is.
+const ANYWHERE: (wgpu::CompareFunction, bool) = (wgpu::CompareFunction::Always, false);
+
 impl Pipelines {
-    /// Builds the bindings and pipelines for `config`: the scene draws into `linear_format` when
+    /// Builds the bindings and pipelines for `config`: the frame draws into `linear_format` when
     /// a lens pass follows, else straight into the camera image. `tiles` and `caustics` are the
     /// floor and caustic textures.
     pub fn new(
@@ -99,14 +127,18 @@ impl Pipelines {
             label: Some("frame"),
             entries: &[
                 uniform_entry(0),
-                texture_entry(1),
+                texture_entry(1, true),
                 sampler_entry(2),
-                texture_entry(3),
+                texture_entry(3, true),
             ],
         });
         let post_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("linear scene"),
-            entries: &[texture_entry(0), sampler_entry(1)],
+            entries: &[texture_entry(0, true), sampler_entry(1)],
+        });
+        let layer_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("static layer"),
+            entries: &[texture_entry(0, false), depth_texture_entry(1)],
         });
         let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("frame"),
@@ -136,113 +168,196 @@ impl Pipelines {
             source: wgpu::ShaderSource::Wgsl(CAMERA_WGSL.into()),
         });
         let effects = Effects::of(config);
-        let scene_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("scene"),
-            bind_group_layouts: &[Some(&frame_layout)],
-            immediate_size: 0,
-        });
+        let layout = |label, groups: &[Option<&wgpu::BindGroupLayout>]| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: groups,
+                immediate_size: 0,
+            })
+        };
+        let bake_layout = layout("static layer", &[Some(&frame_layout)]);
+        let frame_pass_layout = layout("frame", &[Some(&frame_layout), None, Some(&layer_layout)]);
         let target = if effects.distorts {
             linear_format
         } else {
             OUTPUT_FORMAT
         };
-        let scene_pipeline = |part: usize| {
-            scene_pipeline(
-                device,
-                &module,
-                &scene_layout,
-                &effects.constants(part),
-                target,
-            )
+        let pipeline = |layout, part, pass: ScenePass<'_>, effects: Effects| {
+            scene_pipeline(device, &module, layout, &effects.constants(part), &pass)
         };
-        // One pipeline per part of the scene: pool, deck, bodies.
-        let scene = [scene_pipeline(0), scene_pipeline(1), scene_pipeline(2)];
+        let pass = |vertex, fragment, target, depth| ScenePass {
+            vertex,
+            fragment,
+            target,
+            depth,
+        };
+        let bake = STATIC_PARTS.map(|part| {
+            pipeline(
+                &bake_layout,
+                part,
+                pass("vs_scene", "fs_bake", LAYER_FORMAT, NEARER),
+                effects,
+            )
+        });
+        let static_image = pipeline(
+            &frame_pass_layout,
+            PART_POOL,
+            pass("vs_fullscreen", "fs_static", target, ANYWHERE),
+            effects,
+        );
+        let water = pass("vs_water", "fs_water", target, ANYWHERE);
+        let dry_walls = Effects {
+            caustics: false,
+            ..effects
+        };
+        let walls = pipeline(&frame_pass_layout, PART_POOL, water, dry_walls);
+        let water = pass("vs_water", "fs_water", target, ANYWHERE);
+        let floor = pipeline(&frame_pass_layout, PART_POOL, water, effects);
+        let bodies = pipeline(
+            &frame_pass_layout,
+            PART_BODIES,
+            pass("vs_scene", "fs_scene", target, NEARER),
+            effects,
+        );
+        let spheres = pipeline(
+            &frame_pass_layout,
+            PART_BODIES,
+            pass("vs_impostor", "fs_impostor", target, NEARER),
+            effects,
+        );
         let post = effects.distorts.then(|| {
             post_pipeline(
                 device,
                 &module,
                 &[&frame_layout, &post_layout],
-                &effects.constants(0),
+                &effects.constants(PART_POOL),
             )
         });
         Self {
-            scene,
+            bake,
+            static_image,
+            walls,
+            floor,
+            bodies,
+            spheres,
             post,
             frame_bind_group,
             post_layout,
             post_sampler,
+            layer_layout,
             frame_uniform,
         }
     }
 
-    /// Encodes one frame into `targets`: the scene pass (the instances of `batches`, `instances`
-    /// of them, already in `meshes`' instance buffer), then the lens pass if there is one.
+    /// Encodes the static layer into `targets`: the instances of the static parts of `batches`,
+    /// already in `meshes`' instance buffer (in `batches`' order); with a pinhole lens, then
+    /// its finished image.
+    pub fn encode_bake(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        targets: &Targets,
+        meshes: &MeshBuffers,
+        batches: &Batches,
+    ) {
+        {
+            // Alpha −2: nothing static seen there (drawn black, as the sky beyond the scene).
+            let nothing = wgpu::Color {
+                r: 0.0,
+                g: 0.0,
+                b: 0.0,
+                a: -2.0,
+            };
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("static layer"),
+                color_attachments: &[colour_attachment(&targets.layer_view, Some(nothing))],
+                depth_stencil_attachment: depth_attachment(
+                    &targets.layer_depth_view,
+                    true,
+                    wgpu::StoreOp::Store,
+                ),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.frame_bind_group, &[]);
+            meshes.bind(&mut pass);
+            for (pipeline, part) in self.bake.iter().zip(STATIC_PARTS) {
+                pass.set_pipeline(pipeline);
+                meshes.draw_part(&mut pass, batches, part, &RASTERIZED);
+            }
+        }
+        if let Some(finished) = targets.finished_view() {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("static layer finished"),
+                color_attachments: &[colour_attachment(finished, Some(wgpu::Color::BLACK))],
+                depth_stencil_attachment: depth_attachment(
+                    &targets.depth_view,
+                    true,
+                    wgpu::StoreOp::Discard,
+                ),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.frame_bind_group, &[]);
+            pass.set_bind_group(2, &targets.layer_bind_group, &[]);
+            pass.set_pipeline(&self.static_image);
+            pass.draw(0..3, 0..1);
+        }
+    }
+
+    /// Encodes one frame into `targets`: from the static layer (its finished image, or its
+    /// linear light), the water with this frame's glare and caustics, the bodies of `batches`
+    /// (instances already in `meshes`' buffer), then the lens pass if there is one.
     pub fn encode_frame(
         &self,
         encoder: &mut wgpu::CommandEncoder,
         targets: &Targets,
         meshes: &MeshBuffers,
         batches: &Batches,
-        instances: usize,
     ) {
-        let colour_attachment = |view| {
-            Some(wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                    store: wgpu::StoreOp::Store,
-                },
-            })
-        };
+        targets.encode_start(encoder);
         {
-            let target = targets
-                .linear
-                .as_ref()
-                .map_or(&targets.output_view, |(view, _)| view);
+            let (target, clear) = match &targets.linear {
+                Some((view, _)) => (view, Some(wgpu::Color::BLACK)),
+                None => (&targets.output_view, None),
+            };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("scene"),
-                color_attachments: &[colour_attachment(target)],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &targets.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
+                label: Some("frame"),
+                color_attachments: &[colour_attachment(target, clear)],
+                depth_stencil_attachment: depth_attachment(
+                    &targets.depth_view,
+                    true,
+                    wgpu::StoreOp::Discard,
+                ),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
             pass.set_bind_group(0, &self.frame_bind_group, &[]);
-            pass.set_vertex_buffer(0, meshes.vertices.slice(..));
-            if instances > 0 {
-                pass.set_vertex_buffer(1, meshes.instances.slice(..));
+            pass.set_bind_group(2, &targets.layer_bind_group, &[]);
+            if targets.linear.is_some() {
+                pass.set_pipeline(&self.static_image);
+                pass.draw(0..3, 0..1);
             }
-            pass.set_index_buffer(meshes.indices.slice(..), wgpu::IndexFormat::Uint32);
-            let mut first_instance = 0u32;
-            for (pipeline, by_mesh) in self.scene.iter().zip(&batches.0) {
-                pass.set_pipeline(pipeline);
-                for (kind, batch) in by_mesh.iter().enumerate() {
-                    let n = batch.len() as u32;
-                    if n > 0 {
-                        let (first, count, base) = meshes.ranges[kind];
-                        pass.draw_indexed(
-                            first..first + count,
-                            base,
-                            first_instance..first_instance + n,
-                        );
-                    }
-                    first_instance += n;
-                }
-            }
+            // The floor's rectangle (6 vertices), then the strips around it (24).
+            pass.set_pipeline(&self.floor);
+            pass.draw(0..6, 0..1);
+            pass.set_pipeline(&self.walls);
+            pass.draw(6..30, 0..1);
+            meshes.bind(&mut pass);
+            pass.set_pipeline(&self.bodies);
+            meshes.draw_part(&mut pass, batches, PART_BODIES, &RASTERIZED);
+            pass.set_pipeline(&self.spheres);
+            meshes.draw_part(&mut pass, batches, PART_BODIES, &RAY_CAST);
         }
         if let (Some(pipeline), Some((_, bind_group))) = (&self.post, &targets.linear) {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("lens"),
-                color_attachments: &[colour_attachment(&targets.output_view)],
+                color_attachments: &[colour_attachment(
+                    &targets.output_view,
+                    Some(wgpu::Color::BLACK),
+                )],
                 depth_stencil_attachment: None,
                 timestamp_writes: None,
                 occlusion_query_set: None,
@@ -256,13 +371,49 @@ impl Pipelines {
     }
 }
 
-/// The scene pipeline of one part: meshes and their instances, depth-tested, into `target`.
+/// A depth attachment, cleared to the far plane or loaded as it is.
+fn depth_attachment(
+    view: &wgpu::TextureView,
+    clear: bool,
+    store: wgpu::StoreOp,
+) -> Option<wgpu::RenderPassDepthStencilAttachment<'_>> {
+    Some(wgpu::RenderPassDepthStencilAttachment {
+        view,
+        depth_ops: Some(wgpu::Operations {
+            load: if clear {
+                wgpu::LoadOp::Clear(1.0)
+            } else {
+                wgpu::LoadOp::Load
+            },
+            store,
+        }),
+        stencil_ops: None,
+    })
+}
+
+/// A colour attachment cleared to `clear` (else loaded as it is) and stored.
+fn colour_attachment(
+    view: &wgpu::TextureView,
+    clear: Option<wgpu::Color>,
+) -> Option<wgpu::RenderPassColorAttachment<'_>> {
+    Some(wgpu::RenderPassColorAttachment {
+        view,
+        depth_slice: None,
+        resolve_target: None,
+        ops: wgpu::Operations {
+            load: clear.map_or(wgpu::LoadOp::Load, wgpu::LoadOp::Clear),
+            store: wgpu::StoreOp::Store,
+        },
+    })
+}
+
+/// A scene pipeline of one part, drawing as `pass` says.
 fn scene_pipeline(
     device: &wgpu::Device,
     module: &wgpu::ShaderModule,
     layout: &wgpu::PipelineLayout,
     constants: &[(&str, f64)],
-    target: wgpu::TextureFormat,
+    pass: &ScenePass<'_>,
 ) -> wgpu::RenderPipeline {
     let vertex_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
     let instance_attributes = wgpu::vertex_attr_array![
@@ -273,25 +424,31 @@ fn scene_pipeline(
         constants,
         ..Default::default()
     };
+    let buffers = [
+        Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &vertex_attributes,
+        }),
+        Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<Instance>() as u64,
+            step_mode: wgpu::VertexStepMode::Instance,
+            attributes: &instance_attributes,
+        }),
+    ];
+    let buffers: &[_] = if matches!(pass.vertex, "vs_scene" | "vs_impostor") {
+        &buffers
+    } else {
+        &[]
+    };
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("scene"),
+        label: Some(pass.fragment),
         layout: Some(layout),
         vertex: wgpu::VertexState {
             module,
-            entry_point: Some("vs_scene"),
+            entry_point: Some(pass.vertex),
             compilation_options: options.clone(),
-            buffers: &[
-                Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &vertex_attributes,
-                }),
-                Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Instance>() as u64,
-                    step_mode: wgpu::VertexStepMode::Instance,
-                    attributes: &instance_attributes,
-                }),
-            ],
+            buffers,
         },
         primitive: wgpu::PrimitiveState {
             topology: wgpu::PrimitiveTopology::TriangleList,
@@ -300,18 +457,18 @@ fn scene_pipeline(
         },
         depth_stencil: Some(wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Less),
+            depth_write_enabled: Some(pass.depth.1),
+            depth_compare: Some(pass.depth.0),
             stencil: Default::default(),
             bias: Default::default(),
         }),
         multisample: Default::default(),
         fragment: Some(wgpu::FragmentState {
             module,
-            entry_point: Some("fs_scene"),
+            entry_point: Some(pass.fragment),
             compilation_options: options.clone(),
             targets: &[Some(wgpu::ColorTargetState {
-                format: target,
+                format: pass.target,
                 blend: None,
                 write_mask: wgpu::ColorWrites::ALL,
             })],
@@ -343,7 +500,7 @@ fn post_pipeline(
         layout: Some(&layout),
         vertex: wgpu::VertexState {
             module,
-            entry_point: Some("vs_post"),
+            entry_point: Some("vs_fullscreen"),
             compilation_options: options.clone(),
             buffers: &[],
         },
@@ -378,12 +535,25 @@ fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-fn texture_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+fn texture_entry(binding: u32, filterable: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::FRAGMENT,
         ty: wgpu::BindingType::Texture {
-            sample_type: wgpu::TextureSampleType::Float { filterable: true },
+            sample_type: wgpu::TextureSampleType::Float { filterable },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        },
+        count: None,
+    }
+}
+
+fn depth_texture_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Depth,
             view_dimension: wgpu::TextureViewDimension::D2,
             multisampled: false,
         },

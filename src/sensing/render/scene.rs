@@ -23,10 +23,12 @@ const POD_RADIUS: f64 = 0.13;
 const POD_HALF_HEIGHT: f64 = 0.17;
 const POD_Z: f64 = -0.5;
 
+/// Thickness of the pool's walls, m.
+pub(super) const WALL_THICKNESS_M: f64 = 0.12;
 /// How far the deck reaches beyond the pool, m (past any view from the altitudes we fly).
 const DECK_MARGIN_M: f64 = 200.0;
 /// Depth of the backdrop that stands for the bottomless open water, m below the surface.
-const ABYSS_DEPTH_M: f64 = 200.0;
+pub(super) const ABYSS_DEPTH_M: f64 = 200.0;
 /// Half-size of that backdrop, m.
 const ABYSS_HALF_SIZE_M: f64 = 1000.0;
 
@@ -147,9 +149,9 @@ pub(super) fn warm_up_bodies() -> [SceneBody; 2] {
     ]
 }
 
-/// Instances grouped by scene pipeline (`Material::part`), then by mesh in `MeshKind` order.
+/// Instances grouped by part of the scene (`Material::part`), then by mesh in `MeshKind` order.
 #[derive(Debug, Default)]
-pub(crate) struct Batches(pub [[Vec<Instance>; super::mesh::MESH_KINDS]; 3]);
+pub(crate) struct Batches(pub [[Vec<Instance>; super::mesh::MESH_KINDS]; super::mesh::PARTS]);
 
 impl Batches {
     /// Empties every batch, keeping the allocations.
@@ -201,7 +203,7 @@ pub(crate) fn push_pool(batches: &mut Batches, pool: &PoolBounds) {
         1.0,
     );
     // Walls: tiled slabs outside the water, their tops just under the deck.
-    let (th, top) = (0.12, DECK_HEIGHT_M - 0.002);
+    let (th, top) = (WALL_THICKNESS_M, DECK_HEIGHT_M - 0.002);
     let (zc, zh) = ((top - d) / 2.0, top + d);
     for (centre, size) in [
         ([-th / 2.0, w / 2.0], [th, w + 2.0 * th]),

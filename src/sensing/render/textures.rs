@@ -7,11 +7,15 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::device::ErrorSink;
+use super::noise::FrameNoise;
 use super::RenderError;
 
 /// The camera image: 8-bit sRGB values, encoded by the shader.
 pub(super) const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// The static layer: linear light (half floats are plenty: 11 bits of mantissa, a tenth of an
+/// 8-bit step) and what the pixel shows (camera.wgsl's `fs_bake`).
+pub(super) const LAYER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 const FLOOR_TILES_PNG: &[u8] = include_bytes!("../../../assets/floor_tiles.png");
 /// Size of the caustic cell texture, texels per side.
 const CAUSTIC_TEXELS: usize = 512;
@@ -197,6 +201,12 @@ fn upload_texture(
 pub(super) struct Targets {
     width: u32,
     height: u32,
+    /// The static layer, its depth and the bind group the frame's draws read it through.
+    pub layer_view: wgpu::TextureView,
+    pub layer_depth_view: wgpu::TextureView,
+    pub layer_bind_group: wgpu::BindGroup,
+    /// With a pinhole lens: the static layer finished (the image every frame starts from).
+    finished: Option<(wgpu::Texture, wgpu::TextureView)>,
     pub depth_view: wgpu::TextureView,
     output: wgpu::Texture,
     pub output_view: wgpu::TextureView,
@@ -215,12 +225,13 @@ pub(super) struct LensInput<'a> {
 }
 
 impl Targets {
-    /// Targets for a `width × height` image; with `lens`, also the linear-light scene texture
-    /// and its bind group for the lens pass.
+    /// Targets for a `width × height` image, the static layer bound through `layer_layout`;
+    /// with `lens`, also the linear-light scene texture and its bind group for the lens pass.
     pub fn new(
         device: &wgpu::Device,
         width: u32,
         height: u32,
+        layer_layout: &wgpu::BindGroupLayout,
         lens: Option<LensInput<'_>>,
     ) -> Self {
         let size = wgpu::Extent3d {
@@ -240,15 +251,47 @@ impl Targets {
                 view_formats: &[],
             })
         };
-        let depth = texture(
-            "scene depth",
+        use wgpu::TextureUsages as U;
+        let depth = texture("scene depth", DEPTH_FORMAT, U::RENDER_ATTACHMENT);
+        let layer_view = texture(
+            "static layer",
+            LAYER_FORMAT,
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING,
+        )
+        .create_view(&Default::default());
+        let layer_depth_view = texture(
+            "static layer depth",
             DEPTH_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+            U::RENDER_ATTACHMENT | U::TEXTURE_BINDING,
+        )
+        .create_view(&Default::default());
+        let layer_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("static layer"),
+            layout: layer_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(&layer_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&layer_depth_view),
+                },
+            ],
+        });
+        let finished = lens.is_none().then(|| {
+            let t = texture(
+                "static layer finished",
+                OUTPUT_FORMAT,
+                U::RENDER_ATTACHMENT | U::COPY_SRC,
+            );
+            let view = t.create_view(&Default::default());
+            (t, view)
+        });
         let output = texture(
             "camera image",
             OUTPUT_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            U::RENDER_ATTACHMENT | U::COPY_SRC | U::COPY_DST,
         );
         let linear = lens.map(|lens| {
             let view = texture(
@@ -284,6 +327,10 @@ impl Targets {
         Self {
             width,
             height,
+            layer_view,
+            layer_depth_view,
+            layer_bind_group,
+            finished,
             depth_view: depth.create_view(&Default::default()),
             output_view: output.create_view(&Default::default()),
             output,
@@ -296,6 +343,30 @@ impl Targets {
     /// True when these targets are for a `width × height` image.
     pub fn fit(&self, width: u32, height: u32) -> bool {
         self.width == width && self.height == height
+    }
+
+    /// The view the static layer is finished into, with a pinhole lens.
+    pub fn finished_view(&self) -> Option<&wgpu::TextureView> {
+        self.finished.as_ref().map(|(_, view)| view)
+    }
+
+    /// Encodes the copy every frame starts from (with a pinhole lens): the static layer's
+    /// finished image into the camera image.
+    pub fn encode_start(&self, encoder: &mut wgpu::CommandEncoder) {
+        let whole = |texture| wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        };
+        let size = wgpu::Extent3d {
+            width: self.width,
+            height: self.height,
+            depth_or_array_layers: 1,
+        };
+        if let Some((finished, _)) = &self.finished {
+            encoder.copy_texture_to_texture(whole(finished), whole(&self.output), size);
+        }
     }
 
     /// Encodes the copy of the camera image into the readback buffer.
@@ -323,12 +394,13 @@ impl Targets {
         );
     }
 
-    /// Waits for the submitted frame and reads the camera image back (RGB of the RGBA texels;
-    /// `errors` is checked once the device is idle).
+    /// Waits for the submitted frame and reads the camera image back (RGB of the RGBA texels,
+    /// plus `noise`; `errors` is checked once the device is idle).
     pub fn read_image(
         &self,
         device: &wgpu::Device,
         errors: &ErrorSink,
+        noise: Option<FrameNoise<'_>>,
     ) -> Result<image::RgbImage, RenderError> {
         let (width, height) = (self.width, self.height);
         let (sender, receiver) = std::sync::mpsc::channel();
@@ -350,12 +422,14 @@ impl Targets {
                 .map_err(|e| RenderError::Gpu(format!("reading the readback buffer: {e}")))?;
             let row = self.padded_row_bytes as usize;
             let mut rgb = vec![0u8; width as usize * height as usize * 3];
-            for (dst, src) in rgb
+            for (y, (dst, src)) in rgb
                 .chunks_exact_mut(width as usize * 3)
                 .zip(view.chunks_exact(row))
+                .enumerate()
             {
-                for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
-                    d.copy_from_slice(&s[..3]);
+                rgb_from_rgba(src, dst);
+                if let Some(noise) = &noise {
+                    noise.add_to_row(y as u32, dst);
                 }
             }
             image::RgbImage::from_raw(width, height, rgb)
@@ -365,9 +439,44 @@ impl Targets {
     }
 }
 
+/// Drops the alpha of the RGBA8 pixels of `rgba` into the RGB8 pixels of `rgb` (as many as
+/// `rgb` holds), four pixels (three 32-bit words) at a time.
+fn rgb_from_rgba(rgba: &[u8], rgb: &mut [u8]) {
+    for (d, s) in rgb.chunks_exact_mut(12).zip(rgba.chunks_exact(16)) {
+        let px =
+            |i: usize| u32::from_le_bytes([s[4 * i], s[4 * i + 1], s[4 * i + 2], s[4 * i + 3]]);
+        let (p0, p1, p2, p3) = (px(0), px(1), px(2), px(3));
+        let words = [
+            (p0 & 0x00ff_ffff) | (p1 << 24),
+            ((p1 >> 8) & 0xffff) | (p2 << 16),
+            ((p2 >> 16) & 0xff) | (p3 << 8),
+        ];
+        for (k, w) in words.iter().enumerate() {
+            d[4 * k..4 * k + 4].copy_from_slice(&w.to_le_bytes());
+        }
+    }
+    let pixels = rgb.len() / 3;
+    for i in pixels / 4 * 4..pixels {
+        rgb[3 * i..3 * i + 3].copy_from_slice(&rgba[4 * i..4 * i + 3]);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rgb_from_rgba_drops_alpha_whatever_the_width() {
+        for width in [1usize, 3, 4, 5, 8, 13] {
+            let rgba: Vec<u8> = (0..4 * width).map(|i| i as u8).collect();
+            // A padded row: extra bytes after the pixels are not pixels.
+            let padded: Vec<u8> = rgba.iter().copied().chain([0xaa; 7]).collect();
+            let mut rgb = vec![0u8; 3 * width];
+            rgb_from_rgba(&padded, &mut rgb);
+            let want: Vec<u8> = rgba.chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+            assert_eq!(rgb, want, "width {width}");
+        }
+    }
 
     #[test]
     fn tile_mips_reach_one_texel() {

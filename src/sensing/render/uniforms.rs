@@ -1,23 +1,21 @@
 //! What the shader is told each frame ([`FrameUniform`], camera.wgsl's `Frame`): the camera, the
-//! lens, the sun, the water, the pool and the noise seed; and the seeded water behind it
+//! lens, the sun, the water and the pool; and the seeded water behind it
 //! (surface waves, the caustic pattern's salt and offset).
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::{Matrix4, Vector2, Vector3, Vector4};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::projection::clip_from_world;
+use super::scene::{ABYSS_DEPTH_M, DECK_HEIGHT_M, WALL_THICKNESS_M};
 use super::Scene;
-use crate::math::{splitmix64, GOLDEN_GAMMA};
-use crate::scenario::CameraConfig;
+use crate::scenario::{CameraConfig, PoolBounds};
 use crate::sensing::CameraModel;
 
 /// Period of the floor tile texture on the floor, m (4 × 4 tiles of 0.125 m).
 const TILE_PERIOD_M: f64 = 0.5;
 const SKY_IRRADIANCE: f64 = 0.35;
 const SUN_IRRADIANCE: f64 = 0.85;
-/// Stream constant mixed into the seed of the sensor noise.
-const NOISE_STREAM: u64 = 0x4E4F_4953_4553_454E; // "NOISESEN"
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -34,8 +32,10 @@ pub(super) struct FrameUniform {
     pool: [f32; 4],
     misc: [f32; 4],
     waves: [[f32; 4]; 3],
-    noise: [f32; 4],
-    seed: [u32; 4],
+    wave_phase: [f32; 4],
+    floor: [f32; 4],
+    floor_rect: [f32; 4],
+    pool_rect: [f32; 4],
 }
 
 /// One travelling surface wave: wave vector (rad/m), slope amplitude, phase at t = 0 and
@@ -82,13 +82,66 @@ impl Water {
     }
 }
 
-/// The uniform of frame `scene` through `camera`, drawn with `cfg`'s effects by a renderer
-/// seeded with `seed`.
+/// The share of an upward-facing surface's light that comes from the sun (the part the
+/// caustics modulate), the sun `sun_z_up` above the horizon (sine of its elevation):
+/// sun / (sky + sun) in camera.wgsl's lighting.
+fn sun_share_of_floor_light(sun_z_up: f64) -> f64 {
+    let sun = SUN_IRRADIANCE * sun_z_up.max(0.0);
+    sun / (SKY_IRRADIANCE + sun)
+}
+
+/// The screen rectangle (NDC x0, y0, x1, y1, within the screen) that holds the plan box
+/// `[x0, x1] × [y0, y1]` from `z0` up to `z1` (m) as `clip_from_world` sees it; the whole screen
+/// when part of it is not in front of the camera. A submerged point is seen where its bent ray
+/// crosses the surface, between its own image and that of the point straight above it on the
+/// surface, so a box that reaches the surface holds all its points are seen at.
+fn screen_rect(clip_from_world: &Matrix4<f64>, plan: [f64; 4], z0: f64, z1: f64) -> [f32; 4] {
+    let mut r = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for i in 0..8 {
+        let corner = Vector4::new(
+            plan[if i & 1 == 0 { 0 } else { 1 }],
+            plan[if i & 2 == 0 { 2 } else { 3 }],
+            if i & 4 == 0 { z0 } else { z1 },
+            1.0,
+        );
+        let clip = clip_from_world * corner;
+        if clip.w < 1e-6 {
+            return [-1.0, -1.0, 1.0, 1.0];
+        }
+        let (x, y) = (clip.x / clip.w, clip.y / clip.w);
+        r = [r[0].min(x), r[1].min(y), r[2].max(x), r[3].max(y)];
+    }
+    r.map(|v| v.clamp(-1.0, 1.0) as f32)
+}
+
+/// The frame's water rectangles (camera.wgsl's `floor_rect`, `pool_rect`): the pool's floor,
+/// and the pool with its walls up to the deck; the whole screen in open water.
+fn water_rects(camera: &CameraModel, pool: Option<&PoolBounds>) -> ([f32; 4], [f32; 4]) {
+    let Some(p) = pool else {
+        return ([-1.0, -1.0, 1.0, 1.0], [-1.0, -1.0, 1.0, 1.0]);
+    };
+    let m = clip_from_world(camera);
+    let floor = screen_rect(&m, [0.0, p.length_m, 0.0, p.width_m], -p.depth_m, 0.0);
+    let w = WALL_THICKNESS_M;
+    let whole = screen_rect(
+        &m,
+        [-w, p.length_m + w, -w, p.width_m + w],
+        -p.depth_m,
+        DECK_HEIGHT_M,
+    );
+    (floor, whole)
+}
+
+/// The uniform of frame `scene` through `camera`, drawn with `cfg`'s effects in `water`.
 pub(super) fn frame_uniform(
     cfg: &CameraConfig,
     camera: &CameraModel,
     scene: &Scene<'_>,
-    seed: u64,
     water: &Water,
 ) -> FrameUniform {
     let cam = camera.world_from_camera.translation.vector;
@@ -104,12 +157,14 @@ pub(super) fn frame_uniform(
         [p.length_m as f32, p.width_m as f32, p.depth_m as f32, 1.0]
     });
     let (a, w) = (cfg.attenuation_per_m, cfg.water_rgb);
-    let noise_seed =
-        splitmix64(splitmix64(seed ^ NOISE_STREAM) ^ scene.frame_index.wrapping_mul(GOLDEN_GAMMA));
     let waves = water.waves.map(|wv| {
-        let phase = (wv.phase0 + wv.omega * scene.t_s).rem_euclid(std::f64::consts::TAU);
-        [wv.k.x as f32, wv.k.y as f32, wv.slope as f32, phase as f32]
+        let along = wv.k.normalize() * wv.slope;
+        [wv.k.x as f32, wv.k.y as f32, along.x as f32, along.y as f32]
     });
+    let phases = water
+        .waves
+        .map(|wv| (wv.phase0 + wv.omega * scene.t_s).rem_euclid(std::f64::consts::TAU) as f32);
+    let (floor_rect, pool_rect) = water_rects(camera, scene.pool.as_ref());
     FrameUniform {
         clip_from_world: [0, 1, 2, 3].map(|j| [m[(0, j)], m[(1, j)], m[(2, j)], m[(3, j)]]),
         rot: [0, 1, 2].map(|j| [rm[(0, j)] as f32, rm[(1, j)] as f32, rm[(2, j)] as f32, 0.0]),
@@ -154,7 +209,14 @@ pub(super) fn frame_uniform(
             water.caustic_offset_m[1] as f32,
         ],
         waves,
-        noise: [cfg.noise_std as f32, 0.0, 0.0, 0.0],
-        seed: [noise_seed as u32, (noise_seed >> 32) as u32, 0, 0],
+        wave_phase: [phases[0], phases[1], phases[2], 0.0],
+        floor: [
+            scene.pool.map_or(ABYSS_DEPTH_M, |p| p.depth_m) as f32,
+            sun_share_of_floor_light(sun.z) as f32,
+            0.0,
+            0.0,
+        ],
+        floor_rect,
+        pool_rect,
     }
 }
