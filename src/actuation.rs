@@ -39,6 +39,77 @@ pub struct Actuation {
     pub jet_thrusts_n: Option<[f64; 4]>,
 }
 
+/// The command box an actuation produces without saturating: a bound per world axis on the
+/// force and a symmetric bound on the yaw torque. It bounds what an outside agent may command
+/// (the action space of the Python package's Gymnasium environment).
+///
+/// - `direct`: its `force_min_n` / `force_max_n` and `torque_max_nm`.
+/// - `x_jets`: a horizontal force of up to `r` N in any direction, at any yaw, with no torque:
+///   along a unit direction u the jets' increments about the base thrust are P·u times the
+///   force (P the allocation's pseudo-inverse, see [`Actuator::allocate`]), which spread over
+///   the width of P's rows in u, so `r` is the jets' box width [max(0, base − bound), base +
+///   bound] over the largest distance between two of those rows; a torque alone up to the
+///   largest the jets make; no vertical force. A command that combines axes inside the box may
+///   still saturate (it is then scaled down along its direction).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandLimits {
+    /// Lower force bound per world axis, N.
+    pub force_min_n: [f64; 3],
+    /// Upper force bound per world axis, N.
+    pub force_max_n: [f64; 3],
+    /// Yaw torque bound (symmetric), N m.
+    pub torque_max_nm: f64,
+}
+
+impl CommandLimits {
+    /// The limits of the actuation `cfg` describes.
+    pub fn of(cfg: &ActuationConfig) -> Self {
+        match cfg.kind {
+            ActuationKind::Direct => Self {
+                force_min_n: cfg.force_min_n,
+                force_max_n: cfg.force_max_n,
+                torque_max_nm: cfg.torque_max_nm.abs(),
+            },
+            ActuationKind::XJets => {
+                let actuator = Actuator::new(cfg);
+                let (lo, hi) = actuator.increment_box();
+                // Along a unit direction u the increments P·u spread over the width of the
+                // rows of P in u; the widest direction is that of the two rows farthest apart.
+                let row = |k: usize| {
+                    Vector3::new(
+                        actuator.alloc_pinv[(k, 0)],
+                        actuator.alloc_pinv[(k, 1)],
+                        0.0,
+                    )
+                };
+                let diameter = (0..4)
+                    .flat_map(|k| (k + 1..4).map(move |l| (row(k) - row(l)).norm()))
+                    .fold(0.0, f64::max);
+                // A direction outside the allocation's range cannot be produced at all.
+                let reproduced = |u: Vector3<f64>| {
+                    (actuator.alloc * (actuator.alloc_pinv * u) - u).norm() < ALLOC_TOL
+                };
+                let force_n = if reproduced(Vector3::x()) && reproduced(Vector3::y()) {
+                    (hi - lo) / diameter
+                } else {
+                    0.0
+                };
+                let torque = actuator.alloc_pinv * Vector3::z();
+                let torque_spread = torque.max() - torque.min();
+                Self {
+                    force_min_n: [-force_n, -force_n, 0.0],
+                    force_max_n: [force_n, force_n, 0.0],
+                    torque_max_nm: if reproduced(Vector3::z()) {
+                        (hi - lo) / torque_spread
+                    } else {
+                        0.0
+                    },
+                }
+            }
+        }
+    }
+}
+
 /// The actuator of one robot, with its lag state.
 #[derive(Debug, Clone)]
 pub struct Actuator {
@@ -112,12 +183,20 @@ impl Actuator {
         &self.alloc
     }
 
+    /// The box each jet's thrust increment about the base thrust must stay in, N.
+    fn increment_box(&self) -> (f64, f64) {
+        let base = self.cfg.base_thrust_n;
+        (
+            (base - self.cfg.jet_bound_n).max(0.0) - base,
+            self.cfg.jet_bound_n,
+        )
+    }
+
     /// The jets' thrust targets for a body-frame wrench `(f_x, f_y, τ_z)` before the lag, and
     /// whether the wrench had to be cut.
     pub fn allocate(&self, wrench_body: &Vector3<f64>) -> ([f64; 4], bool) {
         let base = self.cfg.base_thrust_n;
-        let lo = (base - self.cfg.jet_bound_n).max(0.0) - base;
-        let hi = self.cfg.jet_bound_n;
+        let (lo, hi) = self.increment_box();
         let mut delta = self.alloc_pinv * wrench_body;
         // Components of the command outside B's range cannot be produced at all.
         let reproduced = self.alloc * delta;
@@ -205,6 +284,52 @@ mod tests {
             jet_cant_deg: cant,
             ..ActuationConfig::default()
         }
+    }
+
+    #[test]
+    fn x_jets_produce_any_command_inside_their_limits_and_not_beyond() {
+        let cfg = ActuationConfig {
+            lag_s: 0.0,
+            ..jets(15.0)
+        };
+        let limits = CommandLimits::of(&cfg);
+        let r = limits.force_max_n[0];
+        assert!(r > 0.1 && limits.force_min_n[0] == -r && limits.force_max_n[1] == r);
+        assert_eq!((limits.force_min_n[2], limits.force_max_n[2]), (0.0, 0.0));
+        let a = Actuator::new(&cfg);
+        let mut worst = (f64::INFINITY, 0.0);
+        for i in 0..360 {
+            let dir = (i as f64).to_radians();
+            let body = Vector3::new(dir.cos(), dir.sin(), 0.0);
+            let (_, sat) = a.allocate(&(body * (r * 0.999)));
+            assert!(!sat, "{r} N along {i} deg saturates");
+            let s = {
+                let d = a.alloc_pinv * body;
+                0.8 / (d.max() - d.min())
+            };
+            if s < worst.0 {
+                worst = (s, dir);
+            }
+        }
+        // The bound is the tightest direction's reach: just beyond it, the jets saturate there.
+        assert!((worst.0 - r).abs() < 1e-3 * r, "{worst:?} vs {r}");
+        let exact_worst = Vector3::new(worst.1.cos(), worst.1.sin(), 0.0);
+        assert!(a.allocate(&(exact_worst * (r * 1.01))).1);
+        let t = limits.torque_max_nm;
+        assert!(!a.allocate(&Vector3::new(0.0, 0.0, t * 0.999)).1);
+        assert!(a.allocate(&Vector3::new(0.0, 0.0, t * 1.01)).1);
+        // No sway authority at 45 deg, no yaw authority at 0 deg: those bounds are zero.
+        assert_eq!(CommandLimits::of(&jets(45.0)).force_max_n[0], 0.0);
+        assert_eq!(CommandLimits::of(&jets(0.0)).torque_max_nm, 0.0);
+    }
+
+    #[test]
+    fn direct_limits_are_its_bounds() {
+        let cfg = ActuationConfig::default();
+        let limits = CommandLimits::of(&cfg);
+        assert_eq!(limits.force_min_n, cfg.force_min_n);
+        assert_eq!(limits.force_max_n, cfg.force_max_n);
+        assert_eq!(limits.torque_max_nm, cfg.torque_max_nm);
     }
 
     #[test]

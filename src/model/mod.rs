@@ -132,22 +132,8 @@ impl Model {
         path: impl AsRef<Path>,
         overrides: &[(&str, &str)],
     ) -> Result<Model, ScenarioError> {
-        let path = path.as_ref();
-        let overrides = overrides
-            .iter()
-            .map(|(p, v)| {
-                Override::new(p, v).map_err(|message| ScenarioError::Invalid {
-                    issues: vec![ScenarioIssue {
-                        origin: IssueOrigin::Set {
-                            arg: format!("{p}={v}"),
-                        },
-                        field: (*p).to_string(),
-                        message,
-                    }],
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        Self::load_with(path, &overrides)
+        let overrides = Override::parse_pairs(overrides)?;
+        Self::load_with(path.as_ref(), &overrides)
     }
 
     /// Load the scenario file at `path` with parsed `--set` overrides and compile it.

@@ -139,6 +139,25 @@ impl Override {
         Ok(o)
     }
 
+    /// Parse `(path, value)` pairs (the command line's `--set`, e.g. `("sensing.mode",
+    /// "truth")`); a bad pair is a [`ScenarioError`] that names it.
+    pub fn parse_pairs(pairs: &[(&str, &str)]) -> Result<Vec<Override>, ScenarioError> {
+        pairs
+            .iter()
+            .map(|(p, v)| {
+                Override::new(p, v).map_err(|message| ScenarioError::Invalid {
+                    issues: vec![ScenarioIssue {
+                        origin: IssueOrigin::Set {
+                            arg: format!("{p}={v}"),
+                        },
+                        field: (*p).to_string(),
+                        message,
+                    }],
+                })
+            })
+            .collect()
+    }
+
     fn segments(&self) -> Result<Vec<Seg>, String> {
         parse_path(&self.path)
     }

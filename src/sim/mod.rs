@@ -108,7 +108,15 @@ pub struct TrueState {
     pub obstacles: Vec<BodyState>,
 }
 
-/// A run in progress: its model, the drawing resources and its data.
+// A simulation and its snapshots may move between threads (the Python package keeps them in
+// objects any Python thread may step, with the GIL released): proved here at compile time.
+const _: () = {
+    const fn send<T: Send>() {}
+    send::<Simulation>();
+    send::<Snapshot>();
+};
+
+/// A run in progress: its model, the drawing resources and its data. It is `Send`.
 pub struct Simulation {
     model: Model,
     /// Planning's references, compiled from the model (immutable).
@@ -117,6 +125,9 @@ pub struct Simulation {
     frames: Option<FrameSource>,
     /// Keep every k-th camera frame's image.
     film_every: Option<u64>,
+    /// A camera for [`Simulation::draw_frame`] alone, in a run without one (it draws no frame
+    /// of the run's, so the summary does not name it).
+    viewer: Option<FrameSource>,
     data: Data,
     /// Wall-clock time spent stepping (not deterministic).
     wall: Duration,
@@ -147,6 +158,7 @@ impl Simulation {
             references,
             frames,
             film_every: None,
+            viewer: None,
             data,
             wall: Duration::ZERO,
         })
@@ -324,6 +336,20 @@ impl Simulation {
     /// The last camera frame drawn (`camera` mode, or filming).
     pub fn camera_frame(&self) -> Option<&RgbImage> {
         self.data.last_image.as_deref()
+    }
+
+    /// The scene as the scenario's camera sees it now, drawn without stepping or changing the
+    /// run (a viewer's frame: the frame the camera would take next, at the present time). A run
+    /// without a camera starts one for this alone.
+    pub fn draw_frame(&mut self) -> Result<RgbImage, SimError> {
+        if let Some(source) = self.frames.as_mut() {
+            return stages::frame_now(&self.model, source, &self.data);
+        }
+        let viewer = match self.viewer.take() {
+            Some(viewer) => viewer,
+            None => FrameSource::for_model(&self.model)?,
+        };
+        stages::frame_now(&self.model, self.viewer.insert(viewer), &self.data)
     }
 
     /// What draws the camera frames (`wgpu: <adapter>` or `raycast (CPU)`), if there is a camera.

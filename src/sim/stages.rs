@@ -17,6 +17,7 @@
 
 use std::sync::Arc;
 
+use image::RgbImage;
 use nalgebra::Vector3;
 
 use super::data::{Data, Driver, FrameRecord, Observation, StepRecord};
@@ -24,7 +25,7 @@ use super::SimError;
 use crate::control::{sanitize, BodyEstimate, ControlOutput, ControlStatus};
 use crate::currents::WakeSource;
 use crate::metrics::PairKindLabel;
-use crate::model::Model;
+use crate::model::{CameraModel, Model};
 use crate::planning::Reference;
 use crate::sensing::{scene_bodies, Estimates, FrameSource};
 use crate::world::{BodyState, PairKind};
@@ -248,16 +249,8 @@ fn camera_stage(model: &Model, cam: &mut Camera<'_>, d: &mut Data) -> Result<(),
     }
     let robots = d.world.robot_states();
     let obstacles = d.world.obstacle_states();
-    let bodies = scene_bodies(model, &robots, &obstacles);
     let nominal = model.camera();
-    let taken_by = cam.source.camera_for_frame(nominal, index);
-    let image = cam
-        .source
-        .draw(model.pool(), &bodies, t_s, index, &taken_by)
-        .map_err(|e| {
-            tracing::error!(error = %e, frame = index, "the camera failed; no more frames");
-            SimError::CameraFrame(format!("camera frame {index} at t = {t_s:.3} s: {e}"))
-        })?;
+    let (image, taken_by) = draw(model, cam.source, &robots, &obstacles, t_s, index)?;
     let report = d.sensing.camera_mut().map(|c| {
         let z: Vec<f64> = robots.iter().map(|s| s.position_m.z).collect();
         // The tracker knows only the nominal camera, not the UAV's drift.
@@ -283,6 +276,38 @@ fn camera_stage(model: &Model, cam: &mut Camera<'_>, d: &mut Data) -> Result<(),
     });
     d.last_image = Some(image);
     Ok(())
+}
+
+/// Frame `index` at `t_s` of the bodies in their true states, and the camera that took it.
+fn draw(
+    model: &Model,
+    source: &mut FrameSource,
+    robots: &[BodyState],
+    obstacles: &[BodyState],
+    t_s: f64,
+    index: u64,
+) -> Result<(RgbImage, CameraModel), SimError> {
+    let bodies = scene_bodies(model, robots, obstacles);
+    let taken_by = source.camera_for_frame(model.camera(), index);
+    let image = source
+        .draw(model.pool(), &bodies, t_s, index, &taken_by)
+        .map_err(|e| {
+            tracing::error!(error = %e, frame = index, "the camera failed; no more frames");
+            SimError::CameraFrame(format!("camera frame {index} at t = {t_s:.3} s: {e}"))
+        })?;
+    Ok((image, taken_by))
+}
+
+/// The frame the camera would take now (the next frame's index, the present time), drawn
+/// without changing the data.
+pub(super) fn frame_now(
+    model: &Model,
+    source: &mut FrameSource,
+    d: &Data,
+) -> Result<RgbImage, SimError> {
+    let (robots, obstacles) = truth(d);
+    let t_s = d.clock.physics_time_s(model);
+    draw(model, source, &robots, &obstacles, t_s, d.clock.frame).map(|(image, _)| image)
 }
 
 /// The true states of every body now (robots, obstacles).

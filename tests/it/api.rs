@@ -230,3 +230,42 @@ fn the_summary_reads_back_through_its_own_type() {
     assert_eq!(p.scenario_sha256, model.hash());
     assert_eq!(p.scenario_sha256.len(), 64);
 }
+
+#[test]
+fn drawing_a_frame_now_changes_nothing_in_the_run() {
+    let model = pool(&[
+        ("sensing.mode", "truth"),
+        ("duration_s", "1"),
+        ("sensing.camera.renderer", "raycast"),
+        ("sensing.camera.width_px", "96"),
+        ("sensing.camera.height_px", "64"),
+    ]);
+    let mut drawn = Simulation::new(&model).unwrap();
+    let mut plain = Simulation::new(&model).unwrap();
+    let first = drawn.draw_frame().unwrap();
+    assert_eq!(first.dimensions(), (96, 64));
+    assert_eq!(
+        drawn.draw_frame().unwrap(),
+        first,
+        "the same scene, the same frame"
+    );
+    drawn.step().unwrap();
+    plain.step().unwrap();
+    drawn.draw_frame().unwrap();
+    assert!(
+        drawn.camera_frame().is_none(),
+        "a viewer's frame is not the run's"
+    );
+    assert_eq!(run_to_end(&mut drawn), run_to_end(&mut plain));
+}
+
+#[test]
+fn command_limits_bound_the_main_jobs_jets() {
+    let model = pool(&[("sensing.mode", "truth")]);
+    let limits = shoal::actuation::CommandLimits::of(&model.robots()[0].actuation);
+    // Four jets of 1.7 ± 0.4 N canted 15°: 0.69 N in every horizontal direction, none vertical.
+    assert!((limits.force_max_n[0] - 0.6928).abs() < 1e-3, "{limits:?}");
+    assert_eq!(limits.force_min_n[1], -limits.force_max_n[1]);
+    assert_eq!(limits.force_max_n[2], 0.0);
+    assert!(limits.torque_max_nm > 0.0);
+}
