@@ -231,7 +231,7 @@ class ShoalEnv(gymnasium.Env[ObsType, ActType]):
         self.sim.reset(seed=scenario_seed)
         self._contacts = self.sim.contacts
         self._all_contacts = self._contacts + self.sim.wall_contacts
-        return self._observation(first=True), self._info([0.0] * len(self.robots))
+        return self._observation(first=True), self._info(self._tracking_errors())
 
     def step(
         self, action: ActType
@@ -248,9 +248,7 @@ class ShoalEnv(gymnasium.Env[ObsType, ActType]):
             self.sim.set_command(r, command[:3], float(command[3]))
         self.sim.step()
 
-        truth = self.sim.state()["position_m"][self._index]
-        reference = self.sim.reference_positions()[self._index]
-        errors = np.linalg.norm(reference - truth, axis=1)
+        errors = self._tracking_errors()
         contacts = self.sim.contacts
         all_contacts = contacts + self.sim.wall_contacts
         new_contacts = all_contacts - self._all_contacts
@@ -263,7 +261,7 @@ class ShoalEnv(gymnasium.Env[ObsType, ActType]):
         )
         terminated = bool(self.terminate_on_contact and touched)
         truncated = bool(self.sim.finished and not terminated)
-        return self._observation(), reward, terminated, truncated, self._info(errors.tolist())
+        return self._observation(), reward, terminated, truncated, self._info(errors)
 
     def render(self) -> Optional[NDArray[np.uint8]]:
         """The scenario's camera view now (``render_mode="rgb_array"``)."""
@@ -271,12 +269,19 @@ class ShoalEnv(gymnasium.Env[ObsType, ActType]):
             return None
         return self.sim.render()
 
-    def _info(self, errors: List[float]) -> Dict[str, Any]:
+    def _tracking_errors(self) -> NDArray[np.float64]:
+        """|p_ref - p| of each controlled robot now (true positions), m."""
+        truth = self.sim.state()["position_m"][self._index]
+        reference = self.sim.reference_positions()[self._index]
+        errors: NDArray[np.float64] = np.linalg.norm(reference - truth, axis=1)
+        return errors
+
+    def _info(self, errors: NDArray[np.float64]) -> Dict[str, Any]:
         return {
             "t_s": self.sim.time_s,
             "contacts": self.sim.contacts,
             "wall_contacts": self.sim.wall_contacts,
-            "tracking_error_m": np.array(errors),
+            "tracking_error_m": errors,
         }
 
     def _observation(self, first: bool = False) -> ObsType:

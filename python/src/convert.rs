@@ -194,7 +194,7 @@ fn toml_text(value: &Bound<'_, PyAny>) -> PyResult<String> {
         .to_string());
     }
     if value.is_instance_of::<PyInt>() {
-        return Ok(value.str()?.extract::<String>()?);
+        return value.str()?.extract::<String>();
     }
     if value.is_instance_of::<PyFloat>() {
         let v: f64 = value.extract()?;

@@ -87,8 +87,8 @@ fn scenario_error(e: CoreScenarioError) -> PyErr {
     ScenarioError::new_err(e.to_string())
 }
 
-/// The Python exception for a simulation error; `robot_time` gives the time of a failed step
-/// for the note on a controller's own exception.
+/// The Python exception for a simulation error; `t_s` is the time of a failed step, for
+/// the note on a Python controller's own exception.
 fn sim_error(py: Python<'_>, e: SimError, t_s: f64) -> PyErr {
     match e {
         SimError::Scenario(e) => scenario_error(e),
