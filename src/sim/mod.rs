@@ -1,5 +1,7 @@
 //! The simulation: a [`Model`] (immutable) and its [`Data`] (everything that changes), stepped
-//! one control period at a time by [`Simulation::step`] through the stages of [`stages`].
+//! one control period at a time by [`Simulation::step`] through the stages of `sim/stages.rs`:
+//! control, record, then for each physics step currents, actuate, physics, measure and camera,
+//! and last sense (the crate docs draw them with their inputs and outputs).
 //!
 //! Between steps a user may put their own controller on any robot
 //! ([`Simulation::set_controller`]), drive a robot by direct commands
@@ -71,6 +73,16 @@ pub enum SimError {
     /// The whole duration has been simulated.
     #[error("the run is finished (t = {t_s} s)")]
     Finished {
+        /// Simulated time, s.
+        t_s: f64,
+    },
+    /// A body's state stopped being finite or ran away: the integration diverged.
+    #[error(
+        "the physics diverged: {body}'s state is not finite or out of range at t = {t_s:.3} s"
+    )]
+    Diverged {
+        /// The body's id.
+        body: String,
         /// Simulated time, s.
         t_s: f64,
     },
