@@ -55,7 +55,7 @@
 //!                        │                                                │ pairs (parry)
 //!                        └──────────────────► metrics ◄──────────────────┘
 //!                                               │
-//!                   summary ◄── sim ◄── driver ◄─ run / frames / check / plot / mcap_log
+//!                   summary ◄── sim ◄── driver ◄─ run / frames / check / plot / mcap_log / sweep
 //!
 //! control   (estimates, reference horizons)     => commands            <- controller hook
 //! record    (world truth, references, commands) => step record, tracking metrics
@@ -98,6 +98,7 @@ pub mod scenario;
 pub mod sensing;
 pub mod sim;
 pub mod summary;
+pub mod sweep;
 pub mod world;
 
 pub use control::{Command, ControlInput, ControlOutput, Controller};

@@ -85,6 +85,25 @@ enum Command {
     ///
     /// Exit status: 0 every assertion holds, 1 one fails, 2 bad input.
     Check(CheckArgs),
+    /// Run scenario files over seeds × a parameter grid × variants and write statistics.
+    ///
+    /// Exit status: 0 every case of the folder (or shard) ran, 1 interrupted or a case could not
+    /// run, 2 bad input. `[assert]` failures are counted in the statistics, not in the status.
+    Sweep(SweepArgs),
+    /// Combine sweep folders (the shards of one sweep) into one and write its statistics.
+    ///
+    /// Exit status: 0 every case of the sweep is there, 1 some are missing, 2 bad input.
+    Merge {
+        /// Sweep folders (each with sweep-plan.json and cases.jsonl).
+        #[arg(required = true, value_name = "DIR")]
+        dirs: Vec<PathBuf>,
+        /// The merged folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Do not write plots/ and report.html.
+        #[arg(long)]
+        no_plots: bool,
+    },
     /// Check scenario files without running them.
     Validate {
         /// Scenario files (TOML).
@@ -121,9 +140,66 @@ struct CheckArgs {
     /// Folder for the repro of each failing case.
     #[arg(long, value_name = "DIR", default_value = "check-repro")]
     repro: PathBuf,
-    /// Keep every case's outputs in DIR/<case>/ (default: a temporary folder, removed after).
+    /// Keep every case's outputs in DIR/<case>/ (default: runs in memory, no files).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Run only shard I of N: the cases whose index k (in plan order) has k % N == I.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<shoal::check::Shard>,
+}
+
+/// Arguments of `shoal sweep`.
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Scenario files, or folders searched recursively for `*.toml` (sorted).
+    #[arg(required = true, value_name = "PATH")]
+    paths: Vec<PathBuf>,
+    /// Seeds: N, A..B (B excluded), A..=B, or a comma list (default: each scenario's own seed).
+    #[arg(long, value_name = "A..B")]
+    seeds: Option<String>,
+    /// A grid axis: path.to.field=v1,v2,... (repeatable; every combination is a grid point).
+    #[arg(long = "grid", value_name = "PATH=V1,V2,...")]
+    grid: Vec<shoal::sweep::GridAxis>,
+    /// Override a field of every case: path.to.field=value (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<Override>,
+    /// Cases run in parallel (default: the number of CPUs).
+    #[arg(long, short)]
+    jobs: Option<usize>,
+    /// Run only shard I of N: the cases whose index k has k % N == I.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<shoal::check::Shard>,
+    /// The sweep folder (cases.jsonl, sweep.json, sweep.csv, report.html, ...).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Go on with the cases DIR already holds: run only the missing ones.
+    #[arg(long)]
+    resume: bool,
+    /// Keep every case's run folder in DIR/runs/<case>/.
+    #[arg(long)]
+    keep: bool,
+    /// Do not write plots/ and report.html.
+    #[arg(long)]
+    no_plots: bool,
+    /// Run nothing: write Slurm scripts into this folder (a job array of --shards tasks, a merge
+    /// job after it, submit.sh).
+    #[arg(long, value_name = "DIR")]
+    slurm: Option<PathBuf>,
+    /// Tasks in the Slurm job array.
+    #[arg(long, value_name = "N", default_value_t = 4, value_parser = clap::value_parser!(u64).range(1..))]
+    shards: u64,
+    /// Slurm partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm time limit of each task (e.g. 01:00:00).
+    #[arg(long)]
+    time: Option<String>,
+    /// CPUs of each Slurm task (its --jobs).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    cpus_per_task: u32,
+    /// More #SBATCH options for every job, e.g. --sbatch-arg=--mem=4G (repeatable).
+    #[arg(long = "sbatch-arg", value_name = "OPTION", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
 }
 
 fn main() -> ExitCode {
@@ -132,6 +208,12 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Validate { files, set } => validate(&files, &set),
         Command::Check(args) => check(args, cli.quiet),
+        Command::Sweep(args) => sweep(args, cli.quiet),
+        Command::Merge {
+            dirs,
+            out,
+            no_plots,
+        } => merge(&dirs, &out, !no_plots, cli.quiet),
         Command::Frames {
             file,
             out,
@@ -322,9 +404,13 @@ fn check(args: CheckArgs, quiet: bool) -> ExitCode {
         }),
         overrides: args.set,
         out_dir: args.out,
+        shard: args.shard,
     };
     let cases = match check::scenario_files(&args.paths).and_then(|f| check::plan(&f, &options)) {
-        Ok(c) => c,
+        Ok(c) => match options.shard {
+            Some(shard) => shard.select(c),
+            None => c,
+        },
         Err(e) => return bad(&e),
     };
     let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
@@ -379,6 +465,186 @@ fn check(args: CheckArgs, quiet: bool) -> ExitCode {
     if report.passed() {
         ExitCode::SUCCESS
     } else {
+        ExitCode::FAILURE
+    }
+}
+
+/// A bar of `len` cases on stderr when it is a terminal.
+fn cases_bar(quiet: bool, len: u64, what: &str) -> Option<indicatif::ProgressBar> {
+    (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let b = indicatif::ProgressBar::new(len);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{spinner}} {what} [{{bar:40}}] {{pos}}/{{len}} cases ({{eta}})"
+            ))
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    })
+}
+
+fn sweep(args: SweepArgs, quiet: bool) -> ExitCode {
+    use shoal::sweep::{self, SweepError, SweepOptions, SweepSpec};
+    let bad = |e: &dyn std::fmt::Display| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_BAD_INPUT)
+    };
+    let seeds = match args
+        .seeds
+        .as_deref()
+        .map(shoal::check::parse_seeds)
+        .transpose()
+    {
+        Ok(s) => s,
+        Err(e) => return bad(&format!("--seeds: {e}")),
+    };
+    let files = match shoal::check::scenario_files(&args.paths) {
+        Ok(f) => f,
+        Err(e) => return bad(&e),
+    };
+    let spec = SweepSpec {
+        files: files.iter().map(|f| f.display().to_string()).collect(),
+        seeds,
+        grid: args.grid,
+        set: args.set.iter().map(ToString::to_string).collect(),
+    };
+    let plan = match sweep::plan(&spec) {
+        Ok(p) => p,
+        Err(e) => return bad(&e),
+    };
+    if let Some(dir) = args.slurm {
+        let options = sweep::slurm::SlurmOptions {
+            dir,
+            shards: args.shards,
+            partition: args.partition,
+            time: args.time,
+            cpus_per_task: args.cpus_per_task,
+            sbatch_args: args.sbatch_args,
+            keep: args.keep,
+        };
+        let shoal_bin = std::env::current_exe().unwrap_or_else(|_| PathBuf::from("shoal"));
+        let cwd = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
+        return match sweep::slurm::write_scripts(&spec, &args.out, &options, &shoal_bin, &cwd) {
+            Ok(files) => {
+                if !quiet {
+                    println!(
+                        "{} cases in {} shards; submit with: sh {}\n  (array: {}, merge: {})",
+                        plan.cases.len(),
+                        args.shards,
+                        files.submit.display(),
+                        files.array.display(),
+                        files.merge.display()
+                    );
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => bad(&e),
+        };
+    }
+    let interrupt = Arc::new(AtomicBool::new(false));
+    {
+        let flag = Arc::clone(&interrupt);
+        let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+    }
+    let options = SweepOptions {
+        jobs: args.jobs.unwrap_or_else(|| {
+            std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+        }),
+        shard: args.shard,
+        resume: args.resume,
+        keep: args.keep,
+        interrupt: Some(interrupt),
+    };
+    let selected = plan
+        .cases
+        .iter()
+        .filter(|c| options.shard.is_none_or(|s| s.contains(c.index)))
+        .count();
+    let bar = cases_bar(quiet, selected as u64, "sweep");
+    let started = std::time::Instant::now();
+    let run = sweep::run_sweep(&plan, &args.out, &options, &|_| {
+        if let Some(b) = &bar {
+            b.inc(1);
+        }
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let run = match run {
+        Ok(r) => r,
+        Err(e @ SweepError::BadInput(_)) | Err(e @ SweepError::Folder { .. }) => return bad(&e),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    for e in &run.errors {
+        eprintln!("error: {e}");
+    }
+    match sweep::finish(&plan, &args.out, !args.no_plots) {
+        Ok((report, timing)) => {
+            if !quiet {
+                print!("{}", report.table(&timing));
+                println!(
+                    "ran {} cases in {wall_s:.1} s with {} jobs ({} already there); results in {}",
+                    run.ran,
+                    options.jobs,
+                    run.resumed,
+                    args.out.display()
+                );
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    if run.complete() {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!(
+            "{} of {} cases not run ({} interrupted, {} errors): run again with --resume",
+            run.selected - run.resumed - run.ran,
+            run.selected,
+            run.interrupted,
+            run.errors.len()
+        );
+        ExitCode::FAILURE
+    }
+}
+
+fn merge(dirs: &[PathBuf], out: &std::path::Path, plots: bool, quiet: bool) -> ExitCode {
+    let (plan, merged) = match shoal::sweep::merge(dirs, out) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    match shoal::sweep::finish(&plan, out, plots) {
+        Ok((report, timing)) => {
+            if !quiet {
+                print!("{}", report.table(&timing));
+                println!(
+                    "merged {} folders: {} of {} cases ({} found twice); results in {}",
+                    dirs.len(),
+                    merged.found,
+                    merged.cases,
+                    merged.duplicates,
+                    out.display()
+                );
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    if merged.found == merged.cases {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("{} cases missing", merged.cases - merged.found);
         ExitCode::FAILURE
     }
 }

@@ -6,23 +6,28 @@
 //! repro folders do not depend on the number of jobs (only wall-clock times do). Each case's run
 //! is held to its scenario's `[assert]` limits (see [`assertions::evaluate`]); each failing case
 //! gets a repro folder: the resolved scenario, `violation.json`, `replay.sh` and a picture of
-//! the moment of the first violation.
+//! the moment of the first violation. Cases run in memory ([`Simulation`] and [`drive`], no
+//! files) unless their outputs are asked for. A [`Shard`] (`--shard I/N`) keeps the cases whose
+//! plan index `k` has `k % N == I`, so N machines split a check without talking to each other.
 
 pub mod assertions;
 pub mod junit;
 pub mod picture;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::driver::drive;
 use crate::model::Model;
 use crate::output;
-use crate::run::{run_model, RunOptions};
+use crate::run::{run_model, RunError, RunOptions};
 use crate::scenario::{resolved_toml, AssertConfig, Override, Scenario};
+use crate::sim::Simulation;
 use crate::summary::Summary;
 use assertions::{evaluate, AssertionResult, Outcome, Worst};
 
@@ -60,8 +65,10 @@ pub struct CheckOptions {
     pub jobs: usize,
     /// `--set` overrides applied to every scenario file before its variants.
     pub overrides: Vec<Override>,
-    /// Keep each case's outputs in `out_dir/<case>/` (None: a temporary folder, removed after).
+    /// Keep each case's outputs in `out_dir/<case>/` (None: runs in memory, no files).
     pub out_dir: Option<PathBuf>,
+    /// Run only this shard's cases (see [`Shard`]).
+    pub shard: Option<Shard>,
 }
 
 impl Default for CheckOptions {
@@ -71,7 +78,57 @@ impl Default for CheckOptions {
             jobs: 1,
             overrides: Vec::new(),
             out_dir: None,
+            shard: None,
         }
+    }
+}
+
+/// Shard `index` of `count` (`--shard I/N`): the cases whose 0-based plan index `k` has
+/// `k % count == index` (round robin, so that slow and fast cases spread over the shards). Every
+/// shard plans the whole check the same way and keeps its own cases: N shards together run every
+/// case exactly once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// This shard, 0-based (below `count`).
+    pub index: u64,
+    /// Shards in all (at least 1).
+    pub count: u64,
+}
+
+impl Shard {
+    /// True when the case at plan index `k` belongs to this shard.
+    pub fn contains(&self, k: u64) -> bool {
+        k % self.count == self.index
+    }
+
+    /// The items of this shard, by their position in `items`.
+    pub fn select<T>(&self, items: Vec<T>) -> Vec<T> {
+        items
+            .into_iter()
+            .zip(0u64..)
+            .filter(|(_, k)| self.contains(*k))
+            .map(|(t, _)| t)
+            .collect()
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("`{s}`: expected I/N with 0 <= I < N, e.g. 0/4");
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: u64 = i.trim().parse().map_err(|_| bad())?;
+        let count: u64 = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
     }
 }
 
@@ -399,31 +456,58 @@ fn plan_file(file: &Path, options: &CheckOptions) -> Result<Vec<Case>, String> {
     }
 }
 
-/// A fresh temporary folder for one check's outputs.
-fn temp_root() -> PathBuf {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    std::env::temp_dir().join(format!("shoal-check-{}-{n}-{nanos}", std::process::id()))
+/// Why a case's run could not be carried out.
+#[derive(Debug, thiserror::Error)]
+enum CaseError {
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Setup(#[from] crate::sim::SimError),
 }
 
-/// Run one case into `dir` and hold it to its limits.
-pub fn run_case(case: &Case, dir: &Path) -> CaseResult {
-    let started = Instant::now();
+/// Run `model` to its end: in memory ([`Simulation`] and [`drive`] with no observer), or, with
+/// `dir`, into that folder as `shoal run` writes it. The summary is the same either way.
+fn run_one(
+    model: &Model,
+    dir: Option<&Path>,
+    interrupt: Option<&Arc<AtomicBool>>,
+) -> Result<Summary, CaseError> {
     // A check judges a run; it keeps no camera frames (`outputs.frames_every`).
-    let run = case
-        .model
-        .edited(|s| s.outputs.frames_every = None)
-        .map_err(|e| e.to_string())
-        .and_then(|m| run_model(&m, dir, RunOptions::default()).map_err(|e| e.to_string()));
-    let (summary, assertions, error) = match run {
+    let model = model.edited(|s| s.outputs.frames_every = None)?;
+    match dir {
+        Some(dir) => {
+            let options = RunOptions {
+                interrupt: interrupt.cloned(),
+                ..RunOptions::default()
+            };
+            Ok(run_model(&model, dir, options)?)
+        }
+        None => {
+            let mut sim = Simulation::new(&model)?;
+            let (summary, _, finished) = drive(&mut sim, &mut [], interrupt.map(|f| &**f));
+            // Nothing observes the run, so nothing can fail to be written.
+            finished.map_err(RunError::from)?;
+            Ok(summary)
+        }
+    }
+}
+
+/// Run one case (in memory, or into `dir` when its outputs are to be kept) and hold it to its
+/// limits. `interrupt` stops the run early (its summary then says `interrupted`).
+pub fn run_case(
+    case: &Case,
+    dir: Option<&Path>,
+    interrupt: Option<&Arc<AtomicBool>>,
+) -> CaseResult {
+    let started = Instant::now();
+    let (summary, assertions, error) = match run_one(&case.model, dir, interrupt) {
         Ok(summary) => {
             let a = evaluate(&case.limits, &summary, case.model.duration_s());
             (Some(summary), a, None)
         }
-        Err(e) => (None, Vec::new(), Some(e)),
+        Err(e) => (None, Vec::new(), Some(e.to_string())),
     };
     CaseResult {
         case: case.clone(),
@@ -434,14 +518,13 @@ pub fn run_case(case: &Case, dir: &Path) -> CaseResult {
     }
 }
 
-/// Run every case on `options.jobs` threads; `on_done` is called as each case ends (in any
-/// order); the report is in plan order.
-pub fn run_cases(
-    cases: &[Case],
-    options: &CheckOptions,
-    on_done: &(dyn Fn(&CaseResult) + Sync),
-) -> Result<CheckReport, CheckError> {
-    let jobs = options.jobs.max(1);
+/// `f` over every item on a pool of `jobs` threads (at least 1); results in the order of `items`.
+pub fn par_map<T: Sync, R: Send>(
+    items: &[T],
+    jobs: usize,
+    f: impl Fn(&T) -> R + Sync + Send,
+) -> Result<Vec<R>, CheckError> {
+    let jobs = jobs.max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -449,24 +532,22 @@ pub fn run_cases(
             jobs,
             message: e.to_string(),
         })?;
-    let (root, temporary) = match &options.out_dir {
-        Some(d) => (d.clone(), false),
-        None => (temp_root(), true),
-    };
-    let results: Vec<CaseResult> = pool.install(|| {
-        cases
-            .par_iter()
-            .map(|case| {
-                let r = run_case(case, &root.join(&case.key));
-                on_done(&r);
-                r
-            })
-            .collect()
-    });
-    if temporary {
-        // Best effort: a leftover temporary folder is harmless.
-        let _ = std::fs::remove_dir_all(&root);
-    }
+    Ok(pool.install(|| items.par_iter().map(f).collect()))
+}
+
+/// Run every case on `options.jobs` threads; `on_done` is called as each case ends (in any
+/// order); the report is in plan order.
+pub fn run_cases(
+    cases: &[Case],
+    options: &CheckOptions,
+    on_done: &(dyn Fn(&CaseResult) + Sync),
+) -> Result<CheckReport, CheckError> {
+    let results = par_map(cases, options.jobs, |case| {
+        let dir = options.out_dir.as_ref().map(|d| d.join(&case.key));
+        let r = run_case(case, dir.as_deref(), None);
+        on_done(&r);
+        r
+    })?;
     Ok(CheckReport { results })
 }
 
@@ -509,6 +590,29 @@ pub fn replay_command(case: &Case) -> String {
     format!("shoal run scenario.toml --seed {} --out replay", case.seed)
 }
 
+/// Write `dir/scenario.toml` (the case's resolved scenario: seed, overrides, variant and limits in
+/// it) and `dir/replay.sh`, which replays `what` (a one-line description) into `dir/replay/`
+/// with [`replay_command`]. `dir` must exist.
+pub fn write_replay(case: &Case, dir: &Path, what: &str) -> Result<(), CheckError> {
+    let toml_path = dir.join("scenario.toml");
+    let text = resolved_toml(&case.resolved_scenario())
+        .map_err(|e| write_err(&toml_path)(e.to_string()))?;
+    output::write_atomic(&toml_path, text.as_bytes())
+        .map_err(|e| write_err(&toml_path)(e.to_string()))?;
+    let script = format!(
+        "#!/bin/sh\n\
+         # Replays {what}\n\
+         # Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
+         cd \"$(dirname \"$0\")\" || exit 2\n\
+         exec \"${{SHOAL:-shoal}}\" {command} \"$@\"\n",
+        command = replay_command(case).trim_start_matches("shoal "),
+    );
+    let script_path = dir.join("replay.sh");
+    output::write_atomic(&script_path, script.as_bytes())
+        .map_err(|e| write_err(&script_path)(e.to_string()))?;
+    make_executable(&script_path).map_err(|e| write_err(&script_path)(e.to_string()))
+}
+
 /// Write `repro_dir/<case>/` for every failing case (plan order): `scenario.toml` (resolved,
 /// its seed and limits in it), `violation.json`, `replay.sh` and `violation.png` (the moment of
 /// the first violation). Returns the folders written.
@@ -520,12 +624,6 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
             std::fs::remove_dir_all(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
         }
         output::create_dir(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
-        let scenario = r.case.resolved_scenario();
-        let toml_path = dir.join("scenario.toml");
-        let text = resolved_toml(&scenario).map_err(|e| write_err(&toml_path)(e.to_string()))?;
-        output::write_atomic(&toml_path, text.as_bytes())
-            .map_err(|e| write_err(&toml_path)(e.to_string()))?;
-
         let first = r.first_violation();
         let violation = Violation {
             case: r.case.key.clone(),
@@ -548,23 +646,16 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
         let json_path = dir.join("violation.json");
         output::write_json(&json_path, &violation)
             .map_err(|e| write_err(&json_path)(e.to_string()))?;
-
-        let script = format!(
-            "#!/bin/sh\n\
-             # Replays the failing case {key} of `shoal check` ({file}):\n\
-             # {message}\n\
-             # Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
-             cd \"$(dirname \"$0\")\" || exit 2\n\
-             exec \"${{SHOAL:-shoal}}\" run scenario.toml --seed {seed} --out replay \"$@\"\n",
-            key = r.case.key,
-            file = r.case.file.display(),
-            message = violation.message.replace('\n', " "),
-            seed = r.case.seed,
-        );
-        let script_path = dir.join("replay.sh");
-        output::write_atomic(&script_path, script.as_bytes())
-            .map_err(|e| write_err(&script_path)(e.to_string()))?;
-        make_executable(&script_path).map_err(|e| write_err(&script_path)(e.to_string()))?;
+        write_replay(
+            &r.case,
+            &dir,
+            &format!(
+                "the failing case {} of `shoal check` ({}):\n# {}",
+                r.case.key,
+                r.case.file.display(),
+                violation.message.replace('\n', " ")
+            ),
+        )?;
 
         let highlight = violation.worst.as_ref().map(|w| picture::Highlight {
             a: w.a.clone(),
@@ -600,7 +691,10 @@ pub fn check(
     on_done: &(dyn Fn(&CaseResult) + Sync),
 ) -> Result<CheckReport, CheckError> {
     let files = scenario_files(paths)?;
-    let cases = plan(&files, options)?;
+    let mut cases = plan(&files, options)?;
+    if let Some(shard) = options.shard {
+        cases = shard.select(cases);
+    }
     run_cases(&cases, options, on_done)
 }
 
@@ -618,5 +712,19 @@ mod tests {
         assert!(parse_seeds("a..3").is_err());
         assert!(parse_seeds("-1").is_err());
         assert!(parse_seeds("9223372036854775808").is_err());
+    }
+
+    #[test]
+    fn shards_split_the_cases_round_robin_and_cover_them_once() {
+        let s: Shard = "1/3".parse().unwrap();
+        assert_eq!(s.to_string(), "1/3");
+        assert_eq!(s.select((0..8).collect()), vec![1, 4, 7]);
+        let all: Vec<u64> = (0..3)
+            .flat_map(|i| Shard { index: i, count: 3 }.select((0..8).collect::<Vec<u64>>()))
+            .collect();
+        assert_eq!(all.len(), 8);
+        for bad in ["3/3", "0/0", "1", "a/2", "-1/2"] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
     }
 }

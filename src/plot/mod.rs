@@ -8,7 +8,7 @@
 mod anim;
 mod data;
 mod figures;
-mod report;
+pub(crate) mod report;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -75,7 +75,7 @@ pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> PlotError + 
 }
 
 /// Register the embedded font once (plotters keeps a process-wide font table).
-fn ensure_font() -> Result<(), PlotError> {
+pub(crate) fn ensure_font() -> Result<(), PlotError> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, FONT_TTF).is_ok()

@@ -19,14 +19,14 @@ figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:0.9em;color
 .kv td{text-align:left}";
 
 /// HTML-escape text.
-fn esc(s: &str) -> String {
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
 }
 
-fn data_uri(path: &Path, mime: &str) -> Result<String, PlotError> {
+pub(crate) fn data_uri(path: &Path, mime: &str) -> Result<String, PlotError> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
     Ok(format!(
         "data:{mime};base64,{}",
@@ -186,7 +186,7 @@ fn scenario_block(out: &mut String, data: &RunData) {
     out.push_str("</table>");
 }
 
-fn figures(out: &mut String, written: &[Written]) -> Result<(), PlotError> {
+pub(crate) fn figures(out: &mut String, written: &[Written]) -> Result<(), PlotError> {
     for w in written {
         let _ = write!(
             out,
@@ -249,7 +249,8 @@ fn camera_frames(out: &mut String, run_dir: &Path) -> Result<(), PlotError> {
     Ok(())
 }
 
-fn page(title: &str, body: &str) -> String {
+/// A whole self-contained page: `title` and `body` (HTML) in the reports' style.
+pub(crate) fn page(title: &str, body: &str) -> String {
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\
          <style>{STYLE}</style></head><body>{body}</body></html>\n",

@@ -34,3 +34,5 @@ mod render;
 mod report;
 mod scenario;
 mod sensing;
+mod slurm;
+mod sweep;
