@@ -69,6 +69,9 @@ pub struct CheckOptions {
     pub out_dir: Option<PathBuf>,
     /// Run only this shard's cases (see [`Shard`]).
     pub shard: Option<Shard>,
+    /// Raised from another thread (a signal handler, [`crate::interrupt`]) to stop: running
+    /// cases end `interrupted`, cases not started yet are not run; all of them fail.
+    pub interrupt: Option<Arc<AtomicBool>>,
 }
 
 impl Default for CheckOptions {
@@ -79,6 +82,7 @@ impl Default for CheckOptions {
             overrides: Vec::new(),
             out_dir: None,
             shard: None,
+            interrupt: None,
         }
     }
 }
@@ -132,6 +136,11 @@ impl std::fmt::Display for Shard {
     }
 }
 
+/// Most worker threads of a check (`--jobs`).
+pub const MAX_JOBS: usize = 256;
+/// Most seeds one check runs (`--seeds`): every case is planned before anything runs.
+pub const MAX_SEEDS: u64 = 100_000;
+
 /// One scenario × variant × seed.
 #[derive(Debug, Clone)]
 pub struct Case {
@@ -181,6 +190,8 @@ pub struct CaseResult {
     pub error: Option<String>,
     /// Wall-clock time of the case, s (not deterministic).
     pub wall_time_s: f64,
+    /// The check was interrupted before this case finished (it failed, and has no repro).
+    pub interrupted: bool,
 }
 
 impl CaseResult {
@@ -295,13 +306,24 @@ impl CheckReport {
             out.push('\n');
         }
         let failed = self.failed().count();
+        let unfinished = self.unfinished();
+        let note = if unfinished > 0 {
+            format!(" ({unfinished} of them interrupted)")
+        } else {
+            String::new()
+        };
         out.push_str(&format!(
-            "{} cases: {} passed, {} failed\n",
+            "{} cases: {} passed, {} failed{note}\n",
             self.results.len(),
             self.results.len() - failed,
             failed
         ));
         out
+    }
+
+    /// Cases the check was interrupted before they finished.
+    pub fn unfinished(&self) -> usize {
+        self.results.iter().filter(|r| r.interrupted).count()
     }
 }
 
@@ -371,9 +393,18 @@ pub fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
             if end <= a {
                 return Err(format!("`{part}` is an empty range"));
             }
+            if end - a > MAX_SEEDS || seeds.len() as u64 + (end - a) > MAX_SEEDS {
+                return Err(format!(
+                    "`{part}` holds {} seeds; a check runs at most {MAX_SEEDS}",
+                    end - a
+                ));
+            }
             seeds.extend(a..end);
         } else {
             seeds.push(number(part)?);
+            if seeds.len() as u64 > MAX_SEEDS {
+                return Err(format!("more than {MAX_SEEDS} seeds"));
+            }
         }
     }
     let mut seen = std::collections::BTreeSet::new();
@@ -486,22 +517,55 @@ fn run_one(
         }
         None => {
             let mut sim = Simulation::new(&model)?;
-            let (summary, _, finished) = drive(&mut sim, &mut [], interrupt.map(|f| &**f));
-            // Nothing observes the run, so nothing can fail to be written.
-            finished.map_err(RunError::from)?;
-            Ok(summary)
+            // A panic mid-run is a bug in shoal; as in `run_model`, the run ends `failed` with
+            // the reason instead of taking the other cases down with it.
+            let driven = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                drive(&mut sim, &mut [], interrupt.map(|f| &**f))
+            }));
+            match driven {
+                Ok((summary, _, finished)) => {
+                    // Nothing observes the run, so nothing can fail to be written.
+                    finished.map_err(RunError::from)?;
+                    Ok(summary)
+                }
+                Err(panic) => {
+                    let message = panic
+                        .downcast_ref::<&str>()
+                        .map(|s| (*s).to_string())
+                        .or_else(|| panic.downcast_ref::<String>().cloned())
+                        .unwrap_or_default();
+                    let mut summary = sim.summary();
+                    summary.status = crate::summary::RunStatus::Failed;
+                    summary.complete = false;
+                    summary.stop_reason = Some(format!(
+                        "internal error (a bug in shoal, please report it): {message}"
+                    ));
+                    Ok(summary)
+                }
+            }
         }
     }
 }
 
 /// Run one case (in memory, or into `dir` when its outputs are to be kept) and hold it to its
-/// limits. `interrupt` stops the run early (its summary then says `interrupted`).
+/// limits; `interrupt` stops it early (its summary then says `interrupted`), and a case whose
+/// flag is raised before it starts is not run.
 pub fn run_case(
     case: &Case,
     dir: Option<&Path>,
     interrupt: Option<&Arc<AtomicBool>>,
 ) -> CaseResult {
     let started = Instant::now();
+    if crate::interrupt::is_raised(interrupt.map(|f| f.as_ref())) {
+        return CaseResult {
+            case: case.clone(),
+            summary: None,
+            assertions: Vec::new(),
+            error: Some("not run: the check was interrupted".to_string()),
+            wall_time_s: 0.0,
+            interrupted: true,
+        };
+    }
     let (summary, assertions, error) = match run_one(&case.model, dir, interrupt) {
         Ok(summary) => {
             let a = evaluate(&case.limits, &summary, case.model.duration_s());
@@ -509,22 +573,27 @@ pub fn run_case(
         }
         Err(e) => (None, Vec::new(), Some(e.to_string())),
     };
+    let interrupted = summary
+        .as_ref()
+        .is_some_and(|s| s.status == crate::summary::RunStatus::Interrupted);
     CaseResult {
         case: case.clone(),
         summary,
         assertions,
         error,
         wall_time_s: started.elapsed().as_secs_f64(),
+        interrupted,
     }
 }
 
-/// `f` over every item on a pool of `jobs` threads (at least 1); results in the order of `items`.
+/// `f` over every item on a pool of `jobs` threads (1 to [`MAX_JOBS`], no more than the items);
+/// results in the order of `items`.
 pub fn par_map<T: Sync, R: Send>(
     items: &[T],
     jobs: usize,
     f: impl Fn(&T) -> R + Sync + Send,
 ) -> Result<Vec<R>, CheckError> {
-    let jobs = jobs.max(1);
+    let jobs = jobs.clamp(1, MAX_JOBS).min(items.len().max(1));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -543,8 +612,21 @@ pub fn run_cases(
     on_done: &(dyn Fn(&CaseResult) + Sync),
 ) -> Result<CheckReport, CheckError> {
     let results = par_map(cases, options.jobs, |case| {
-        let dir = options.out_dir.as_ref().map(|d| d.join(&case.key));
-        let r = run_case(case, dir.as_deref(), None);
+        let dir = options
+            .out_dir
+            .as_ref()
+            .map(|root| output::join_inside(root, &case_dir_name(&case.key)));
+        let r = match dir.transpose() {
+            Ok(dir) => run_case(case, dir.as_deref(), options.interrupt.as_ref()),
+            Err(e) => CaseResult {
+                case: case.clone(),
+                summary: None,
+                assertions: Vec::new(),
+                error: Some(e.to_string()),
+                wall_time_s: 0.0,
+                interrupted: false,
+            },
+        };
         on_done(&r);
         r
     })?;
@@ -591,35 +673,67 @@ pub fn replay_command(case: &Case) -> String {
 }
 
 /// Write `dir/scenario.toml` (the case's resolved scenario: seed, overrides, variant and limits in
-/// it) and `dir/replay.sh`, which replays `what` (a one-line description) into `dir/replay/`
-/// with [`replay_command`]. `dir` must exist.
-pub fn write_replay(case: &Case, dir: &Path, what: &str) -> Result<(), CheckError> {
+/// it) and `dir/replay.sh`, which replays the case into `dir/replay/` with [`replay_command`];
+/// `comments` head the script, one comment line each. `dir` must exist.
+pub fn write_replay(case: &Case, dir: &Path, comments: &[String]) -> Result<(), CheckError> {
     let toml_path = dir.join("scenario.toml");
     let text = resolved_toml(&case.resolved_scenario())
         .map_err(|e| write_err(&toml_path)(e.to_string()))?;
     output::write_atomic(&toml_path, text.as_bytes())
         .map_err(|e| write_err(&toml_path)(e.to_string()))?;
-    let script = format!(
-        "#!/bin/sh\n\
-         # Replays {what}\n\
-         # Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
+    // Every interpolated value is a comment line with its control characters escaped; the
+    // command holds only the seed, a number.
+    let mut script = String::from("#!/bin/sh\n");
+    for c in comments {
+        script.push_str(&format!("# {}\n", comment_text(c)));
+    }
+    script.push_str(&format!(
+        "# Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
          cd \"$(dirname \"$0\")\" || exit 2\n\
          exec \"${{SHOAL:-shoal}}\" {command} \"$@\"\n",
         command = replay_command(case).trim_start_matches("shoal "),
-    );
+    ));
     let script_path = dir.join("replay.sh");
     output::write_atomic(&script_path, script.as_bytes())
         .map_err(|e| write_err(&script_path)(e.to_string()))?;
     make_executable(&script_path).map_err(|e| write_err(&script_path)(e.to_string()))
 }
 
-/// Write `repro_dir/<case>/` for every failing case (plan order): `scenario.toml` (resolved,
-/// its seed and limits in it), `violation.json`, `replay.sh` and `violation.png` (the moment of
-/// the first violation). Returns the folders written.
-pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBuf>, CheckError> {
+/// The folder of a case (its key made safe for a file name) under `--out` and `--repro`.
+pub fn case_dir_name(key: &str) -> String {
+    output::safe_file_name(key)
+}
+
+/// `text` as one line of a shell comment: every control character (a line break would end the
+/// comment and run the rest) written as its escape.
+fn comment_text(text: &str) -> String {
+    text.chars()
+        .flat_map(|c| {
+            if c.is_control() {
+                c.escape_default().collect::<Vec<_>>()
+            } else {
+                vec![c]
+            }
+        })
+        .collect()
+}
+
+/// Write `repro_dir/<case>/` for every failing case (plan order) that finished:
+/// `scenario.toml` (resolved, its seed and limits in it), `violation.json`, `replay.sh` and
+/// `violation.png` (the moment of the first violation). Interrupted cases get none, and once
+/// `interrupt` is raised no more are written. Returns the folders written.
+pub fn write_repros(
+    report: &CheckReport,
+    repro_dir: &Path,
+    interrupt: Option<&AtomicBool>,
+) -> Result<Vec<PathBuf>, CheckError> {
     let mut written = Vec::new();
-    for r in report.failed() {
-        let dir = repro_dir.join(&r.case.key);
+    for r in report.failed().filter(|r| !r.interrupted) {
+        if crate::interrupt::is_raised(interrupt) {
+            break;
+        }
+        let dir = output::join_inside(repro_dir, &case_dir_name(&r.case.key))
+            .map_err(|e| write_err(repro_dir)(e.to_string()))?;
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
         }
@@ -646,15 +760,18 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
         let json_path = dir.join("violation.json");
         output::write_json(&json_path, &violation)
             .map_err(|e| write_err(&json_path)(e.to_string()))?;
+
         write_replay(
             &r.case,
             &dir,
-            &format!(
-                "the failing case {} of `shoal check` ({}):\n# {}",
-                r.case.key,
-                r.case.file.display(),
-                violation.message.replace('\n', " ")
-            ),
+            &[
+                format!(
+                    "Replays the failing case {} of `shoal check` ({}):",
+                    r.case.key,
+                    r.case.file.display()
+                ),
+                violation.message.clone(),
+            ],
         )?;
 
         let highlight = violation.worst.as_ref().map(|w| picture::Highlight {
@@ -664,8 +781,14 @@ pub fn write_repros(report: &CheckReport, repro_dir: &Path) -> Result<Vec<PathBu
             b_position_m: w.b_position_m,
         });
         let png = dir.join("violation.png");
-        picture::draw_moment(&r.case.model, violation.t_s, highlight.as_ref(), &png)
-            .map_err(|e| write_err(&png)(e.to_string()))?;
+        picture::draw_moment(
+            &r.case.model,
+            violation.t_s,
+            highlight.as_ref(),
+            &png,
+            interrupt,
+        )
+        .map_err(|e| write_err(&png)(e.to_string()))?;
         written.push(dir);
     }
     Ok(written)

@@ -618,7 +618,9 @@ pub fn run_sweep(
             if stopped() {
                 return Ok(None);
             }
-            let dir = options.keep.then(|| out.join("runs").join(&c.case.key));
+            let dir = options
+                .keep
+                .then(|| out.join("runs").join(check::case_dir_name(&c.case.key)));
             let r = check::run_case(&c.case, dir.as_deref(), interrupt);
             if let Some(e) = &r.error {
                 return Ok(Some(format!("{}: {e}", c.case.key)));
@@ -789,17 +791,17 @@ fn write_worst(plan: &Plan, sweep: &report::SweepReport, out: &Path) -> Result<(
         if !written.insert(index) {
             continue;
         }
-        let dir = root.join(&c.case.key);
+        let dir = root.join(check::case_dir_name(&c.case.key));
         output::create_dir(&dir)?;
         check::write_replay(
             &c.case,
             &dir,
-            &format!(
-                "case {} of a sweep ({}; {}), named in sweep.json",
+            &[format!(
+                "Replays case {} of a sweep ({}; {}), named in sweep.json",
                 c.case.key,
                 c.case.file.display(),
                 g.id.label()
-            ),
+            )],
         )?;
     }
     Ok(())

@@ -471,7 +471,7 @@ pub(super) fn write(
 ) -> Result<(), PlotError> {
     ensure_font()?;
     let plots = out.join("plots");
-    std::fs::create_dir_all(&plots).map_err(crate::plot::io_err(&plots))?;
+    crate::output::create_dir(&plots)?;
     let ids: Vec<GroupId> = sweep.groups.iter().map(|g| g.id.clone()).collect();
     let labels = short_labels(&ids);
     let mut written: Vec<Written> = Vec::new();
@@ -556,5 +556,8 @@ pub(super) fn write(
     );
     figures(&mut b, &written)?;
     let html = out.join("report.html");
-    std::fs::write(&html, page("shoal sweep", &b)).map_err(crate::plot::io_err(&html))
+    Ok(crate::output::write_atomic(
+        &html,
+        page("shoal sweep", &b).as_bytes(),
+    )?)
 }

@@ -257,7 +257,7 @@ pub(super) fn metric_values(line: &CaseLine, wall: bool) -> Vec<(String, Option<
 
 /// The replay command of a case's `worst/` folder, run in the sweep folder.
 fn replay(key: &str) -> String {
-    format!("sh worst/{key}/replay.sh")
+    format!("sh worst/{}/replay.sh", crate::check::case_dir_name(key))
 }
 
 fn worst_case(line: &CaseLine, value: Option<f64>, replayable: bool) -> WorstCase {
@@ -277,7 +277,8 @@ fn metric_stats(
     replayable: bool,
 ) -> Vec<MetricStats> {
     // (metric, worse, [(case, value)]) in order of first appearance.
-    let mut table: Vec<(String, Worse, Vec<(&CaseLine, Option<f64>)>)> = Vec::new();
+    type Column<'a> = (String, Worse, Vec<(&'a CaseLine, Option<f64>)>);
+    let mut table: Vec<Column> = Vec::new();
     for line in cases {
         for s in metrics(line) {
             match table.iter_mut().find(|t| t.0 == s.metric) {

@@ -165,8 +165,16 @@ pub fn wilson95(successes: u64, trials: u64) -> Option<[f64; 2]> {
     let centre = (p + z2 / (2.0 * n)) / denom;
     let half = Z_95 / denom * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
     // At p = 0 (p = 1) the lower (upper) end is exactly 0 (1); rounding would miss it by an ulp.
-    let lo = if successes == 0 { 0.0 } else { (centre - half).max(0.0) };
-    let hi = if successes == trials { 1.0 } else { (centre + half).min(1.0) };
+    let lo = if successes == 0 {
+        0.0
+    } else {
+        (centre - half).max(0.0)
+    };
+    let hi = if successes == trials {
+        1.0
+    } else {
+        (centre + half).min(1.0)
+    };
     Some([lo, hi])
 }
 
