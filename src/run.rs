@@ -283,6 +283,23 @@ pub fn run_model(model: &Model, out_dir: &Path, options: RunOptions) -> Result<S
     run_model_in(model, &folder, options)
 }
 
+/// The summary of a run whose loop panicked (a bug in shoal): `failed`, with the panic's
+/// message as its stop reason.
+pub(crate) fn panicked_summary(sim: &Simulation, panic: &(dyn std::any::Any + Send)) -> Summary {
+    let message = panic
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_default();
+    let mut summary = sim.summary();
+    summary.status = RunStatus::Failed;
+    summary.complete = false;
+    summary.stop_reason = Some(format!(
+        "internal error (a bug in shoal, please report it): {message}"
+    ));
+    summary
+}
+
 /// [`run_model`] into a folder the caller has claimed (and keeps, to add plots or a log).
 pub fn run_model_in(
     model: &Model,
@@ -380,17 +397,7 @@ pub fn run_model_in(
     let (mut summary, finished) = match driven {
         Ok((summary, _, finished)) => (summary, finished),
         Err(panic) => {
-            let message = panic
-                .downcast_ref::<&str>()
-                .map(|s| (*s).to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_default();
-            let mut summary = sim.summary();
-            summary.status = RunStatus::Failed;
-            summary.complete = false;
-            summary.stop_reason = Some(format!(
-                "internal error (a bug in shoal, please report it): {message}"
-            ));
+            let summary = panicked_summary(&sim, panic.as_ref());
             let finished = trajectory
                 .finish(&sim, &summary)
                 .and(tracker.finish(&sim, &summary));

@@ -284,27 +284,7 @@ impl CheckReport {
                 ]);
             }
         }
-        let mut widths = [0usize; 6];
-        for row in &rows {
-            for (w, cell) in widths.iter_mut().zip(row) {
-                *w = (*w).max(cell.chars().count());
-            }
-        }
-        let mut out = String::new();
-        for row in &rows {
-            let mut line = String::new();
-            for (k, cell) in row.iter().enumerate() {
-                if k + 1 == row.len() {
-                    line.push_str(cell);
-                } else {
-                    let pad = widths[k] - cell.chars().count();
-                    line.push_str(cell);
-                    line.push_str(&" ".repeat(pad + 2));
-                }
-            }
-            out.push_str(line.trim_end());
-            out.push('\n');
-        }
+        let mut out = aligned(&rows, false);
         let failed = self.failed().count();
         let unfinished = self.unfinished();
         let note = if unfinished > 0 {
@@ -325,6 +305,38 @@ impl CheckReport {
     pub fn unfinished(&self) -> usize {
         self.results.iter().filter(|r| r.interrupted).count()
     }
+}
+
+/// `rows` as text columns two spaces apart, each as wide as its widest cell: left-aligned, or
+/// (`right`) every column but the first right-aligned. Lines end without trailing spaces.
+pub fn aligned<R: AsRef<[String]>>(rows: &[R], right: bool) -> String {
+    let mut widths: Vec<usize> = Vec::new();
+    for row in rows {
+        for (k, cell) in row.as_ref().iter().enumerate() {
+            let n = cell.chars().count();
+            match widths.get_mut(k) {
+                Some(w) => *w = (*w).max(n),
+                None => widths.push(n),
+            }
+        }
+    }
+    let mut out = String::new();
+    for row in rows {
+        let mut line = String::new();
+        for (k, cell) in row.as_ref().iter().enumerate() {
+            let pad = " ".repeat(widths[k] - cell.chars().count());
+            if k > 0 {
+                line.push_str("  ");
+            }
+            match right && k > 0 {
+                true => line.push_str(&format!("{pad}{cell}")),
+                false => line.push_str(&format!("{cell}{pad}")),
+            }
+        }
+        out.push_str(line.trim_end());
+        out.push('\n');
+    }
+    out
 }
 
 /// The scenario files named by `paths`: a file as is, a folder's `*.toml` files recursively,
@@ -528,20 +540,7 @@ fn run_one(
                     finished.map_err(RunError::from)?;
                     Ok(summary)
                 }
-                Err(panic) => {
-                    let message = panic
-                        .downcast_ref::<&str>()
-                        .map(|s| (*s).to_string())
-                        .or_else(|| panic.downcast_ref::<String>().cloned())
-                        .unwrap_or_default();
-                    let mut summary = sim.summary();
-                    summary.status = crate::summary::RunStatus::Failed;
-                    summary.complete = false;
-                    summary.stop_reason = Some(format!(
-                        "internal error (a bug in shoal, please report it): {message}"
-                    ));
-                    Ok(summary)
-                }
+                Err(panic) => Ok(crate::run::panicked_summary(&sim, panic.as_ref())),
             }
         }
     }

@@ -576,25 +576,7 @@ impl SweepReport {
                     .map_or("-".to_string(), |v| format!("{v:.0}")),
             ]);
         }
-        let mut widths = vec![0usize; rows[0].len()];
-        for row in &rows {
-            for (w, cell) in widths.iter_mut().zip(row) {
-                *w = (*w).max(cell.chars().count());
-            }
-        }
-        let mut out = String::new();
-        for row in &rows {
-            let mut line = String::new();
-            for (k, cell) in row.iter().enumerate() {
-                let pad = widths[k] - cell.chars().count();
-                match k {
-                    0 => line.push_str(&format!("{cell}{}", " ".repeat(pad))),
-                    _ => line.push_str(&format!("  {}{cell}", " ".repeat(pad))),
-                }
-            }
-            out.push_str(line.trim_end());
-            out.push('\n');
-        }
+        let mut out = crate::check::aligned(&rows, true);
         let _ = writeln!(
             out,
             "{} of {} cases; rates with Wilson 95% intervals, min clearance: the worst run (its seed)",
