@@ -6,24 +6,28 @@
 //! repro folders do not depend on the number of jobs (only wall-clock times do). Each case's run
 //! is held to its scenario's `[assert]` limits (see [`assertions::evaluate`]); each failing case
 //! gets a repro folder: the resolved scenario, `violation.json`, `replay.sh` and a picture of
-//! the moment of the first violation.
+//! the moment of the first violation. Cases run in memory ([`Simulation`] and [`drive`], no
+//! files) unless their outputs are asked for. A [`Shard`] (`--shard I/N`) keeps the cases whose
+//! plan index `k` has `k % N == I`, so N machines split a check without talking to each other.
 
 pub mod assertions;
 pub mod junit;
 pub mod picture;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::driver::drive;
 use crate::model::Model;
 use crate::output;
-use crate::run::{run_model, RunOptions};
+use crate::run::{run_model, RunError, RunOptions};
 use crate::scenario::{resolved_toml, AssertConfig, Override, Scenario};
+use crate::sim::Simulation;
 use crate::summary::Summary;
 use assertions::{evaluate, AssertionResult, Outcome, Worst};
 
@@ -61,8 +65,10 @@ pub struct CheckOptions {
     pub jobs: usize,
     /// `--set` overrides applied to every scenario file before its variants.
     pub overrides: Vec<Override>,
-    /// Keep each case's outputs in `out_dir/<case>/` (None: a temporary folder, removed after).
+    /// Keep each case's outputs in `out_dir/<case>/` (None: runs in memory, no files).
     pub out_dir: Option<PathBuf>,
+    /// Run only this shard's cases (see [`Shard`]).
+    pub shard: Option<Shard>,
     /// Raised from another thread (a signal handler, [`crate::interrupt`]) to stop: running
     /// cases end `interrupted`, cases not started yet are not run; all of them fail.
     pub interrupt: Option<Arc<AtomicBool>>,
@@ -75,8 +81,58 @@ impl Default for CheckOptions {
             jobs: 1,
             overrides: Vec::new(),
             out_dir: None,
+            shard: None,
             interrupt: None,
         }
+    }
+}
+
+/// Shard `index` of `count` (`--shard I/N`): the cases whose 0-based plan index `k` has
+/// `k % count == index` (round robin, so that slow and fast cases spread over the shards). Every
+/// shard plans the whole check the same way and keeps its own cases: N shards together run every
+/// case exactly once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// This shard, 0-based (below `count`).
+    pub index: u64,
+    /// Shards in all (at least 1).
+    pub count: u64,
+}
+
+impl Shard {
+    /// True when the case at plan index `k` belongs to this shard.
+    pub fn contains(&self, k: u64) -> bool {
+        k % self.count == self.index
+    }
+
+    /// The items of this shard, by their position in `items`.
+    pub fn select<T>(&self, items: Vec<T>) -> Vec<T> {
+        items
+            .into_iter()
+            .zip(0u64..)
+            .filter(|(_, k)| self.contains(*k))
+            .map(|(t, _)| t)
+            .collect()
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("`{s}`: expected I/N with 0 <= I < N, e.g. 0/4");
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: u64 = i.trim().parse().map_err(|_| bad())?;
+        let count: u64 = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
     }
 }
 
@@ -228,27 +284,7 @@ impl CheckReport {
                 ]);
             }
         }
-        let mut widths = [0usize; 6];
-        for row in &rows {
-            for (w, cell) in widths.iter_mut().zip(row) {
-                *w = (*w).max(cell.chars().count());
-            }
-        }
-        let mut out = String::new();
-        for row in &rows {
-            let mut line = String::new();
-            for (k, cell) in row.iter().enumerate() {
-                if k + 1 == row.len() {
-                    line.push_str(cell);
-                } else {
-                    let pad = widths[k] - cell.chars().count();
-                    line.push_str(cell);
-                    line.push_str(&" ".repeat(pad + 2));
-                }
-            }
-            out.push_str(line.trim_end());
-            out.push('\n');
-        }
+        let mut out = aligned(&rows, false);
         let failed = self.failed().count();
         let unfinished = self.unfinished();
         let note = if unfinished > 0 {
@@ -321,6 +357,38 @@ impl CheckReport {
     pub fn unfinished(&self) -> usize {
         self.results.iter().filter(|r| r.interrupted).count()
     }
+}
+
+/// `rows` as text columns two spaces apart, each as wide as its widest cell: left-aligned, or
+/// (`right`) every column but the first right-aligned. Lines end without trailing spaces.
+pub fn aligned<R: AsRef<[String]>>(rows: &[R], right: bool) -> String {
+    let mut widths: Vec<usize> = Vec::new();
+    for row in rows {
+        for (k, cell) in row.as_ref().iter().enumerate() {
+            let n = cell.chars().count();
+            match widths.get_mut(k) {
+                Some(w) => *w = (*w).max(n),
+                None => widths.push(n),
+            }
+        }
+    }
+    let mut out = String::new();
+    for row in rows {
+        let mut line = String::new();
+        for (k, cell) in row.as_ref().iter().enumerate() {
+            let pad = " ".repeat(widths[k] - cell.chars().count());
+            if k > 0 {
+                line.push_str("  ");
+            }
+            match right && k > 0 {
+                true => line.push_str(&format!("{pad}{cell}")),
+                false => line.push_str(&format!("{cell}{pad}")),
+            }
+        }
+        out.push_str(line.trim_end());
+        out.push('\n');
+    }
+    out
 }
 
 /// The scenario files named by `paths`: a file as is, a folder's `*.toml` files recursively,
@@ -483,19 +551,61 @@ fn plan_file(file: &Path, options: &CheckOptions) -> Result<Vec<Case>, String> {
     }
 }
 
-/// A fresh temporary folder for one check's outputs.
-fn temp_root() -> PathBuf {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    std::env::temp_dir().join(format!("shoal-check-{}-{n}-{nanos}", std::process::id()))
+/// Why a case's run could not be carried out.
+#[derive(Debug, thiserror::Error)]
+enum CaseError {
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Setup(#[from] crate::sim::SimError),
 }
 
-/// Run one case into `dir` and hold it to its limits; `interrupt` stops it early (and a case
-/// whose flag is raised before it starts is not run).
-pub fn run_case(case: &Case, dir: &Path, interrupt: Option<&Arc<AtomicBool>>) -> CaseResult {
+/// Run `model` to its end: in memory ([`Simulation`] and [`drive`] with no observer), or, with
+/// `dir`, into that folder as `shoal run` writes it. The summary is the same either way.
+fn run_one(
+    model: &Model,
+    dir: Option<&Path>,
+    interrupt: Option<&Arc<AtomicBool>>,
+) -> Result<Summary, CaseError> {
+    // A check judges a run; it keeps no camera frames (`outputs.frames_every`).
+    let model = model.edited(|s| s.outputs.frames_every = None)?;
+    match dir {
+        Some(dir) => {
+            let options = RunOptions {
+                interrupt: interrupt.cloned(),
+                ..RunOptions::default()
+            };
+            Ok(run_model(&model, dir, options)?)
+        }
+        None => {
+            let mut sim = Simulation::new(&model)?;
+            // A panic mid-run is a bug in shoal; as in `run_model`, the run ends `failed` with
+            // the reason instead of taking the other cases down with it.
+            let driven = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                drive(&mut sim, &mut [], interrupt.map(|f| &**f))
+            }));
+            match driven {
+                Ok((summary, _, finished)) => {
+                    // Nothing observes the run, so nothing can fail to be written.
+                    finished.map_err(RunError::from)?;
+                    Ok(summary)
+                }
+                Err(panic) => Ok(crate::run::panicked_summary(&sim, panic.as_ref())),
+            }
+        }
+    }
+}
+
+/// Run one case (in memory, or into `dir` when its outputs are to be kept) and hold it to its
+/// limits; `interrupt` stops it early (its summary then says `interrupted`), and a case whose
+/// flag is raised before it starts is not run.
+pub fn run_case(
+    case: &Case,
+    dir: Option<&Path>,
+    interrupt: Option<&Arc<AtomicBool>>,
+) -> CaseResult {
     let started = Instant::now();
     if crate::interrupt::is_raised(interrupt.map(|f| f.as_ref())) {
         return CaseResult {
@@ -507,22 +617,12 @@ pub fn run_case(case: &Case, dir: &Path, interrupt: Option<&Arc<AtomicBool>>) ->
             interrupted: true,
         };
     }
-    // A check judges a run; it keeps no camera frames (`outputs.frames_every`).
-    let options = RunOptions {
-        interrupt: interrupt.cloned(),
-        ..RunOptions::default()
-    };
-    let run = case
-        .model
-        .edited(|s| s.outputs.frames_every = None)
-        .map_err(|e| e.to_string())
-        .and_then(|m| run_model(&m, dir, options).map_err(|e| e.to_string()));
-    let (summary, assertions, error) = match run {
+    let (summary, assertions, error) = match run_one(&case.model, dir, interrupt) {
         Ok(summary) => {
             let a = evaluate(&case.limits, &summary, case.model.duration_s());
             (Some(summary), a, None)
         }
-        Err(e) => (None, Vec::new(), Some(e)),
+        Err(e) => (None, Vec::new(), Some(e.to_string())),
     };
     let interrupted = summary
         .as_ref()
@@ -537,14 +637,14 @@ pub fn run_case(case: &Case, dir: &Path, interrupt: Option<&Arc<AtomicBool>>) ->
     }
 }
 
-/// Run every case on `options.jobs` threads; `on_done` is called as each case ends (in any
-/// order); the report is in plan order.
-pub fn run_cases(
-    cases: &[Case],
-    options: &CheckOptions,
-    on_done: &(dyn Fn(&CaseResult) + Sync),
-) -> Result<CheckReport, CheckError> {
-    let jobs = options.jobs.clamp(1, MAX_JOBS).min(cases.len().max(1));
+/// `f` over every item on a pool of `jobs` threads (1 to [`MAX_JOBS`], no more than the items);
+/// results in the order of `items`.
+pub fn par_map<T: Sync, R: Send>(
+    items: &[T],
+    jobs: usize,
+    f: impl Fn(&T) -> R + Sync + Send,
+) -> Result<Vec<R>, CheckError> {
+    let jobs = jobs.clamp(1, MAX_JOBS).min(items.len().max(1));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -552,35 +652,35 @@ pub fn run_cases(
             jobs,
             message: e.to_string(),
         })?;
-    let (root, temporary) = match &options.out_dir {
-        Some(d) => (d.clone(), false),
-        None => (temp_root(), true),
-    };
-    let results: Vec<CaseResult> = pool.install(|| {
-        cases
-            .par_iter()
-            .map(|case| {
-                let dir = output::join_inside(&root, &case_dir_name(&case.key));
-                let r = match dir {
-                    Ok(dir) => run_case(case, &dir, options.interrupt.as_ref()),
-                    Err(e) => CaseResult {
-                        case: case.clone(),
-                        summary: None,
-                        assertions: Vec::new(),
-                        error: Some(e.to_string()),
-                        wall_time_s: 0.0,
-                        interrupted: false,
-                    },
-                };
-                on_done(&r);
-                r
-            })
-            .collect()
-    });
-    if temporary {
-        // Best effort: a leftover temporary folder is harmless.
-        let _ = std::fs::remove_dir_all(&root);
-    }
+    Ok(pool.install(|| items.par_iter().map(f).collect()))
+}
+
+/// Run every case on `options.jobs` threads; `on_done` is called as each case ends (in any
+/// order); the report is in plan order.
+pub fn run_cases(
+    cases: &[Case],
+    options: &CheckOptions,
+    on_done: &(dyn Fn(&CaseResult) + Sync),
+) -> Result<CheckReport, CheckError> {
+    let results = par_map(cases, options.jobs, |case| {
+        let dir = options
+            .out_dir
+            .as_ref()
+            .map(|root| output::join_inside(root, &case_dir_name(&case.key)));
+        let r = match dir.transpose() {
+            Ok(dir) => run_case(case, dir.as_deref(), options.interrupt.as_ref()),
+            Err(e) => CaseResult {
+                case: case.clone(),
+                summary: None,
+                assertions: Vec::new(),
+                error: Some(e.to_string()),
+                wall_time_s: 0.0,
+                interrupted: false,
+            },
+        };
+        on_done(&r);
+        r
+    })?;
     Ok(CheckReport { results })
 }
 
@@ -623,6 +723,33 @@ pub fn replay_command(case: &Case) -> String {
     format!("shoal run scenario.toml --seed {} --out replay", case.seed)
 }
 
+/// Write `dir/scenario.toml` (the case's resolved scenario: seed, overrides, variant and limits in
+/// it) and `dir/replay.sh`, which replays the case into `dir/replay/` with [`replay_command`];
+/// `comments` head the script, one comment line each. `dir` must exist.
+pub fn write_replay(case: &Case, dir: &Path, comments: &[String]) -> Result<(), CheckError> {
+    let toml_path = dir.join("scenario.toml");
+    let text = resolved_toml(&case.resolved_scenario())
+        .map_err(|e| write_err(&toml_path)(e.to_string()))?;
+    output::write_atomic(&toml_path, text.as_bytes())
+        .map_err(|e| write_err(&toml_path)(e.to_string()))?;
+    // Every interpolated value is a comment line with its control characters escaped; the
+    // command holds only the seed, a number.
+    let mut script = String::from("#!/bin/sh\n");
+    for c in comments {
+        script.push_str(&format!("# {}\n", comment_text(c)));
+    }
+    script.push_str(&format!(
+        "# Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
+         cd \"$(dirname \"$0\")\" || exit 2\n\
+         exec \"${{SHOAL:-shoal}}\" {command} \"$@\"\n",
+        command = replay_command(case).trim_start_matches("shoal "),
+    ));
+    let script_path = dir.join("replay.sh");
+    output::write_atomic(&script_path, script.as_bytes())
+        .map_err(|e| write_err(&script_path)(e.to_string()))?;
+    make_executable(&script_path).map_err(|e| write_err(&script_path)(e.to_string()))
+}
+
 /// The folder of a case (its key made safe for a file name) under `--out` and `--repro`.
 pub fn case_dir_name(key: &str) -> String {
     output::safe_file_name(key)
@@ -662,12 +789,6 @@ pub fn write_repros(
             std::fs::remove_dir_all(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
         }
         output::create_dir(&dir).map_err(|e| write_err(&dir)(e.to_string()))?;
-        let scenario = r.case.resolved_scenario();
-        let toml_path = dir.join("scenario.toml");
-        let text = resolved_toml(&scenario).map_err(|e| write_err(&toml_path)(e.to_string()))?;
-        output::write_atomic(&toml_path, text.as_bytes())
-            .map_err(|e| write_err(&toml_path)(e.to_string()))?;
-
         let first = r.first_violation();
         let violation = Violation {
             case: r.case.key.clone(),
@@ -691,24 +812,18 @@ pub fn write_repros(
         output::write_json(&json_path, &violation)
             .map_err(|e| write_err(&json_path)(e.to_string()))?;
 
-        // Every interpolated value is a comment line with its control characters escaped, or
-        // shell-quoted; the seed is a number.
-        let script = format!(
-            "#!/bin/sh\n\
-             # Replays the failing case {key} of `shoal check` ({file}):\n\
-             # {message}\n\
-             # Outputs go to replay/ beside this script; set SHOAL to pick a shoal binary.\n\
-             cd \"$(dirname \"$0\")\" || exit 2\n\
-             exec \"${{SHOAL:-shoal}}\" run scenario.toml --seed {seed} --out replay \"$@\"\n",
-            key = comment_text(&r.case.key),
-            file = comment_text(&r.case.file.display().to_string()),
-            message = comment_text(&violation.message),
-            seed = r.case.seed,
-        );
-        let script_path = dir.join("replay.sh");
-        output::write_atomic(&script_path, script.as_bytes())
-            .map_err(|e| write_err(&script_path)(e.to_string()))?;
-        make_executable(&script_path).map_err(|e| write_err(&script_path)(e.to_string()))?;
+        write_replay(
+            &r.case,
+            &dir,
+            &[
+                format!(
+                    "Replays the failing case {} of `shoal check` ({}):",
+                    r.case.key,
+                    r.case.file.display()
+                ),
+                violation.message.clone(),
+            ],
+        )?;
 
         let highlight = violation.worst.as_ref().map(|w| picture::Highlight {
             a: w.a.clone(),
@@ -750,7 +865,10 @@ pub fn check(
     on_done: &(dyn Fn(&CaseResult) + Sync),
 ) -> Result<CheckReport, CheckError> {
     let files = scenario_files(paths)?;
-    let cases = plan(&files, options)?;
+    let mut cases = plan(&files, options)?;
+    if let Some(shard) = options.shard {
+        cases = shard.select(cases);
+    }
     run_cases(&cases, options, on_done)
 }
 
@@ -768,5 +886,19 @@ mod tests {
         assert!(parse_seeds("a..3").is_err());
         assert!(parse_seeds("-1").is_err());
         assert!(parse_seeds("9223372036854775808").is_err());
+    }
+
+    #[test]
+    fn shards_split_the_cases_round_robin_and_cover_them_once() {
+        let s: Shard = "1/3".parse().unwrap();
+        assert_eq!(s.to_string(), "1/3");
+        assert_eq!(s.select((0..8).collect()), vec![1, 4, 7]);
+        let all: Vec<u64> = (0..3)
+            .flat_map(|i| Shard { index: i, count: 3 }.select((0..8).collect::<Vec<u64>>()))
+            .collect();
+        assert_eq!(all.len(), 8);
+        for bad in ["3/3", "0/0", "1", "a/2", "-1/2"] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
     }
 }

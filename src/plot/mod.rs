@@ -8,7 +8,7 @@
 mod anim;
 mod data;
 mod figures;
-mod report;
+pub(crate) mod report;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

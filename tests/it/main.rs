@@ -40,3 +40,5 @@ mod render;
 mod report;
 mod scenario;
 mod sensing;
+mod slurm;
+mod sweep;
