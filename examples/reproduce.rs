@@ -59,7 +59,7 @@ impl Case {
     }
     /// The command that runs this case (with the seed left as `--seed N`).
     fn command(&self) -> String {
-        let mut c = format!("`cargo run --release -- run {}", self.file);
+        let mut c = format!("`shoal run {}", self.file);
         for (p, v) in &self.set {
             c.push_str(&format!(" --set {p}={v}"));
         }

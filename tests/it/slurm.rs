@@ -4,7 +4,7 @@
 //! array and the merge job that `shoal sweep --slurm` writes (4 shards), waits for the merge, and
 //! checks that the merged `sweep.json` is byte for byte the one of the same sweep run here. It
 //! stops the daemons by their process ids. It needs root (slurmd starts the jobs) and Debian's
-//! `slurm-wlm` and `munge` (`.ci/run` installs them); when the daemons cannot start it fails and
+//! `slurm-wlm` and `munge` (`.ci/setup` installs them); when the daemons cannot start it fails and
 //! says why.
 
 use std::io::Read as _;
@@ -30,7 +30,7 @@ fn tool(name: &str) -> PathBuf {
         .unwrap_or_else(|| {
             panic!(
                 "`{name}` is not installed: the Slurm test needs Debian's slurm-wlm and munge \
-                 (apt-get install slurm-wlm munge; .ci/run installs them)"
+                 (apt-get install slurm-wlm munge; .ci/setup installs them)"
             )
         })
 }
