@@ -101,6 +101,12 @@ pub struct RunOptions {
     pub folder: FolderPolicy,
 }
 
+/// The last step's record when it is one of every `every`-th control steps (the rows kept).
+fn due_step(sim: &Simulation, every: u64) -> Option<&crate::sim::StepRecord> {
+    let k = sim.control_steps_done().checked_sub(1)?;
+    k.is_multiple_of(every).then(|| sim.last_step()).flatten()
+}
+
 /// Writes `trajectory.csv`: every body's row every `every`-th control step.
 struct TrajectoryWriter {
     csv: Option<CsvStream>,
@@ -109,13 +115,9 @@ struct TrajectoryWriter {
 
 impl Observer for TrajectoryWriter {
     fn step(&mut self, sim: &Simulation) -> Result<Flow, OutputError> {
-        let (Some(csv), Some(r)) = (self.csv.as_mut(), sim.last_step()) else {
+        let (Some(csv), Some(r)) = (self.csv.as_mut(), due_step(sim, self.every)) else {
             return Ok(Flow::Continue);
         };
-        let k = sim.control_steps_done() - 1;
-        if !k.is_multiple_of(self.every) {
-            return Ok(Flow::Continue);
-        }
         let model = sim.model();
         for ((i, s), robot) in r.robots.iter().enumerate().zip(model.robots()) {
             csv.row(&TrajectoryRow {
@@ -162,13 +164,9 @@ struct EstimateWriter {
 
 impl Observer for EstimateWriter {
     fn step(&mut self, sim: &Simulation) -> Result<Flow, OutputError> {
-        let (Some(csv), Some(r)) = (self.csv.as_mut(), sim.last_step()) else {
+        let (Some(csv), Some(r)) = (self.csv.as_mut(), due_step(sim, self.every)) else {
             return Ok(Flow::Continue);
         };
-        let k = sim.control_steps_done() - 1;
-        if !k.is_multiple_of(self.every) {
-            return Ok(Flow::Continue);
-        }
         let model = sim.model();
         let e = &r.estimates;
         let robots = r.robots.iter().zip(&e.robots).zip(model.robots());

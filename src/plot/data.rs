@@ -81,6 +81,26 @@ pub struct Track {
     pub samples: Vec<Sample>,
 }
 
+/// Refuse row `k` (body `id`) of the CSV at `path` if one of its `numbers` is not plottable.
+fn check_row(
+    path: &Path,
+    k: usize,
+    id: &str,
+    numbers: impl IntoIterator<Item = f64>,
+) -> Result<(), PlotError> {
+    match numbers.into_iter().find(|v| !plottable(*v)) {
+        Some(bad) => Err(PlotError::Parse {
+            path: path.to_path_buf(),
+            message: format!(
+                "row {} (body `{id}`): {bad:e} is not a value a run writes (finite, within \
+                 ±{PLOTTABLE:e})",
+                k + 1
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
 /// A run's output folder, read back.
 #[derive(Debug, Clone)]
 pub struct RunData {
@@ -147,17 +167,7 @@ impl RunData {
                     .chain(row.current_mps.iter().copied())
                     .chain(row.reference_m.iter().flat_map(|v| v.iter().copied()))
                     .chain(row.command_n.iter().flat_map(|v| v.iter().copied()));
-                if let Some(bad) = numbers.into_iter().find(|v| !plottable(*v)) {
-                    return Err(PlotError::Parse {
-                        path: csv.clone(),
-                        message: format!(
-                            "row {} (body `{}`): {bad:e} is not a value a run writes (finite, \
-                             within ±{PLOTTABLE:e})",
-                            k + 1,
-                            row.id
-                        ),
-                    });
-                }
+                check_row(&csv, k, &row.id, numbers)?;
                 let robot = row.kind == RowKind::Robot;
                 let Some(track) = tracks
                     .iter_mut()
@@ -195,17 +205,7 @@ impl RunData {
                     .chain(row.velocity_mps.iter())
                     .copied()
                     .chain(row.est_yaw_rad);
-                if let Some(bad) = numbers.into_iter().find(|v| !plottable(*v)) {
-                    return Err(PlotError::Parse {
-                        path: csv.clone(),
-                        message: format!(
-                            "row {} (body `{}`): {bad:e} is not a value a run writes (finite, \
-                             within ±{PLOTTABLE:e})",
-                            k + 1,
-                            row.id
-                        ),
-                    });
-                }
+                check_row(&csv, k, &row.id, numbers)?;
             }
             rows
         } else {
