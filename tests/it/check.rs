@@ -380,7 +380,8 @@ fn results_are_identical_with_one_and_two_jobs() {
         assert_eq!(junit_cases(&xml).len(), 8);
         seen.push((
             text(&out.stdout).replace(base.to_str().unwrap(), "BASE"),
-            without_times(&xml),
+            // The replay commands name each run's own repro folder.
+            without_times(&xml).replace(base.to_str().unwrap(), "BASE"),
             tree(&base.join("repro")),
         ));
     }

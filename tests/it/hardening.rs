@@ -1098,14 +1098,15 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
     };
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
     solver.solve();
-    // The same settings: the same iterations, and the same answer to far below the gap
-    // tolerance (the run's solver was warm from the step before).
+    // The same settings: the same iterations, and the same answer to a tenth of the gap
+    // tolerance (1e-6): the run's solver was warm from the step before, the re-solve starts
+    // cold, so the last digits differ (2.4e-8 measured on this case).
     assert_eq!(
         solver.solution.iterations,
         d["iterations"].as_u64().unwrap() as u32
     );
     for (u, v) in solver.solution.x.iter().zip(floats(&d["solution"])) {
-        assert!((u - v).abs() < 1e-8, "{u} vs {v}");
+        assert!((u - v).abs() < 1e-7, "{u} vs {v}");
     }
 }
 
