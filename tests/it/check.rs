@@ -379,7 +379,13 @@ fn results_are_identical_with_one_and_two_jobs() {
         let xml = std::fs::read_to_string(&junit).unwrap();
         assert_eq!(junit_cases(&xml).len(), 8);
         seen.push((
-            text(&out.stdout).replace(base.to_str().unwrap(), "BASE"),
+            // All but the wall-clock line (`slowest:`).
+            text(&out.stdout)
+                .replace(base.to_str().unwrap(), "BASE")
+                .lines()
+                .filter(|l| !l.starts_with("slowest: "))
+                .collect::<Vec<_>>()
+                .join("\n"),
             // The replay commands name each run's own repro folder.
             without_times(&xml).replace(base.to_str().unwrap(), "BASE"),
             tree(&base.join("repro")),
