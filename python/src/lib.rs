@@ -66,6 +66,10 @@ const BUILTIN_SCENARIOS: &[(&str, &str)] = &[
         include_str!("../../scenarios/paper/fig12_formation.toml"),
     ),
     (
+        "paper/fig12f_no_member_avoidance",
+        include_str!("../../scenarios/paper/fig12f_no_member_avoidance.toml"),
+    ),
+    (
         "paper/fig14_pool_single",
         include_str!("../../scenarios/paper/fig14_pool_single.toml"),
     ),

@@ -147,7 +147,8 @@ def test_run_writes_the_variants_and_the_plots(tmp_path: Path) -> None:
         "scenarios/paper/fig07_ampc_vs_mpc.toml", tmp_path, overrides={"duration_s": 1}, plots=True
     )
     names = [v["name"] for v in s["variants"]]
-    assert len(names) == 2 and all((tmp_path / n / "summary.json").is_file() for n in names)
+    assert names == ["ampc", "mpc-settled", "mpc-base", "mpc-tuned"]
+    assert all((tmp_path / n / "summary.json").is_file() for n in names)
     assert (tmp_path / "report.html").is_file()
     with pytest.raises(shoal.ScenarioError):
         shoal.run("tests/bad/unknown_field.toml", tmp_path / "bad")
