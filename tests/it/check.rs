@@ -10,11 +10,8 @@ use shoal::check::assertions::Outcome;
 use shoal::check::{self, CheckOptions};
 use shoal::Model;
 
+use crate::repo;
 use crate::shoal;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn check_cmd(args: &[&str], paths: &[PathBuf], repro: &Path) -> Output {
     shoal()

@@ -20,10 +20,7 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 
 use super::hardening::{capped_with, Ended};
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use crate::repo;
 
 const SCENARIOS: &[&str] = &[
     "scenarios/single_line.toml",

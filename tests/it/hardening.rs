@@ -5,15 +5,12 @@
 //! the test instead of stalling the suite. Named after what broke.
 
 use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::repo;
 use crate::shoal;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 /// Generous caps: far above what the commands take, there only to turn a hang or a runaway
 /// allocation into a failure.

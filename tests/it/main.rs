@@ -1,6 +1,12 @@
 //! The one integration-test binary of shoal; each file is a topic.
 
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+/// `p` inside the repository.
+pub fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
 
 /// The `shoal` binary under test: this build's, or the one `SHOAL_TEST_BIN` names (to show
 /// that a regression test fails on an older build).
