@@ -28,6 +28,17 @@ pub struct ModelParams {
     pub quadratic_damping_ns2pm2: [f64; 3],
 }
 
+impl ModelParams {
+    /// The model a controller block asks for (`model_mass_kg`, `model_*_damping_*`).
+    pub fn of(config: &crate::scenario::ControllerConfig) -> Self {
+        Self {
+            mass_kg: config.model_mass_kg,
+            linear_damping_nspm: config.model_linear_damping_nspm,
+            quadratic_damping_ns2pm2: config.model_quadratic_damping_ns2pm2,
+        }
+    }
+}
+
 /// The augmented state ξ of one axis (eq 10).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct AxisState {

@@ -152,11 +152,7 @@ impl MpcController {
         Self {
             variant,
             cfg: config.clone(),
-            params: ModelParams {
-                mass_kg: config.model_mass_kg,
-                linear_damping_nspm: config.model_linear_damping_nspm,
-                quadratic_damping_ns2pm2: config.model_quadratic_damping_ns2pm2,
-            },
+            params: ModelParams::of(config),
             bounds: QpBounds {
                 dtau_min_n: config.dtau_min_n,
                 dtau_max_n: config.dtau_max_n,

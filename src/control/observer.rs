@@ -339,12 +339,9 @@ impl NeighbourFilter {
 mod tests {
     use super::*;
 
+    /// The default controller's model (6.5 kg, D_l 2/2/3, D_nl 18/18/30).
     fn params() -> ModelParams {
-        ModelParams {
-            mass_kg: [6.5; 3],
-            linear_damping_nspm: [2.0, 2.0, 3.0],
-            quadratic_damping_ns2pm2: [18.0, 18.0, 30.0],
-        }
+        ModelParams::of(&crate::scenario::ControllerConfig::default())
     }
 
     fn noise(sigma_p: f64, sigma_v: f64) -> ObserverNoise {
