@@ -19,7 +19,9 @@
 //! statistics, deterministic), `sweep.csv` (the same, one [`report::StatsRow`] per statistic),
 //! `timing.json` and `timing.csv` (the wall-clock statistics, kept apart), `worst/<case>/` (the
 //! resolved scenario and `replay.sh` of each worst case), `plots/` and `report.html`. An
-//! interrupted sweep keeps `cases.jsonl`; `--resume` runs only the cases it lacks.
+//! interrupted sweep keeps `cases.jsonl`; `--resume` runs only the cases it lacks. While a
+//! sweep, a merge or the statistics write into the folder they hold its lock (`.shoal.lock`,
+//! as a run's folder): a second one into the same folder is refused with the holder's pid.
 
 pub mod report;
 pub mod slurm;
@@ -559,6 +561,8 @@ pub fn run_sweep(
     on_done: &(dyn Fn(&CaseLine) + Sync),
 ) -> Result<SweepRun, SweepError> {
     output::create_dir(out)?;
+    // Held while the sweep writes: a second sweep (or run) into the folder is refused.
+    let _folder = output::RunFolder::open(out, false)?;
     let plan_file = SweepPlanFile {
         spec: plan.spec.clone(),
         cases: plan.cases.len() as u64,
@@ -723,6 +727,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(Plan, Merged), SweepError>
         }
     }
     output::create_dir(out)?;
+    let _folder = output::RunFolder::open(out, false)?;
     let mut text = String::new();
     for (line, _) in lines.values() {
         text.push_str(
@@ -756,6 +761,7 @@ pub fn finish(
     out: &Path,
     plots: bool,
 ) -> Result<(report::SweepReport, report::TimingReport), SweepError> {
+    let _folder = output::RunFolder::open(out, false)?;
     let mut lines = read_cases(out)?;
     lines.sort_by_key(|l| l.index);
     lines.dedup_by_key(|l| l.index);

@@ -409,3 +409,22 @@ fn a_case_run_in_memory_has_the_summary_of_its_run_folder() {
     );
     assert_eq!(memory.assertions, folder.assertions);
 }
+
+#[test]
+fn regression_a_second_sweep_into_a_folder_in_use_is_refused() {
+    // The sweep folder used to take no lock: two sweeps (or a sweep and `--resume`) could
+    // append to the same cases.jsonl at once.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    std::fs::create_dir(&out).unwrap();
+    let held = shoal::output::RunFolder::open(&out, false).unwrap();
+    let r = sweep(&small_sweep_args(), &["--no-plots"], &out);
+    assert!(!r.status.success());
+    let err = text(&r.stderr);
+    assert!(err.contains("in use by process"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.join("cases.jsonl").exists());
+    drop(held);
+    let r = sweep(&small_sweep_args(), &["--no-plots"], &out);
+    assert!(r.status.success(), "{}", text(&r.stderr));
+}
