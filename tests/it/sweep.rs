@@ -3,17 +3,13 @@
 //! --shard` splits a check into disjoint parts.
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
 use shoal::sweep::report::{read_csv, SweepReport};
 use shoal::sweep::{read_cases, CaseLine};
 
-use crate::{run_ok, shoal};
-
-pub(crate) fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use crate::{repo, run_ok, shoal};
 
 /// A small sweep: Fig 10 (two variants) cut to 4 s with noisy sensing, 2 grid values × 3 seeds
 /// × 2 variants = 12 cases.
