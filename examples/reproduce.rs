@@ -803,7 +803,7 @@ fn main() -> Result<()> {
             } else if label.contains("camera") {
                 "the robots act on the camera loop's estimates, whose noise keeps them moving"
             } else {
-                "over the target on some seeds: a ~5 cm depth error of the x_jets robots (seed 10) or a dodge of the obstacle coming back after its bounce (Fig 17 seeds 7, 9)"
+                "over the target on some seeds, by depth or a late dodge: the x_jets drive has no vertical force, so the pool's uniform random flow moves the robots' depth (up to 5.0 cm, seed 10), and Fig 17's robot-2 dodges the obstacle coming back after its bounce in the last seconds (seeds 7, 10, 13, 14, 15, 19); in the plane Fig 14's robot and Fig 17's robot-1 hold within 0.3 cm on every seed"
             },
             &case,
         )?;
@@ -948,9 +948,14 @@ const WHERE_WE_DIFFER: &str = "
   the constraint holds it exactly, so minimum distances sit at radius sum + margin (see the
   ablation). The VO threshold is read as a *clearance* (centre distance minus both radii): Fig 11's
   1.2 m threshold is below its 1.2 m radius sum, which only that reading honours.
-- **Station keeping in the pool.** The x_jets drive makes no vertical force, so the pool robots'
-  depth drifts with the current by 1–2 cm over 40 s; the station-keeping distances are 3-D and
-  include it.
+- **Station keeping in the pool.** The x_jets drive makes no vertical force, and the pool's
+  Gauss–Markov flow is uniform with σ_z = 1 mm/s (τ 5 s), so both robots' depth drifts alike, by
+  0.4–5.0 cm over 40 s (Fig 17, seeds 0..19; 0.0 cm on seed 10 with σ_z = 0); the station-keeping
+  distances are 3-D and include it. In the plane Fig 14's robot and Fig 17's robot-1 hold within
+  0.3 cm on every seed. Robot-2's end point lies about 0.3 m beside the line of the obstacle's
+  track, inside the 0.5 m VO radius (r_rob 0.30 + r_obs 0.15 + margin), so when the obstacle comes
+  back after its bounce the VO, which predicts it at constant velocity, makes robot-2 dodge in the
+  run's last seconds (3.6–12.4 cm off at 39.9 s on seeds 7, 10, 13, 14, 15, 19).
 - **Fig 11.** The paper gives only the offsets, radii and threshold; the centre path, depths and
   obstacle tracks are ours (the scenario file says which).
 - **Fig 12 / Table 2.** Obstacle speed 0.08 m/s instead of Table 2's \"(−0.80, 0.00)\" (SPEC §8): only

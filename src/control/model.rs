@@ -37,6 +37,12 @@ impl ModelParams {
             quadratic_damping_ns2pm2: config.model_quadratic_damping_ns2pm2,
         }
     }
+
+    /// The default controller's model (6.5 kg, D_l 2/2/3, D_nl 18/18/30): the tests' plant.
+    #[cfg(test)]
+    pub(crate) fn default_controller() -> Self {
+        Self::of(&crate::scenario::ControllerConfig::default())
+    }
 }
 
 /// The augmented state ξ of one axis (eq 10).

@@ -339,11 +339,6 @@ impl NeighbourFilter {
 mod tests {
     use super::*;
 
-    /// The default controller's model (6.5 kg, D_l 2/2/3, D_nl 18/18/30).
-    fn params() -> ModelParams {
-        ModelParams::of(&crate::scenario::ControllerConfig::default())
-    }
-
     fn noise(sigma_p: f64, sigma_v: f64) -> ObserverNoise {
         ObserverNoise {
             position_sigma_m: sigma_p,
@@ -356,7 +351,7 @@ mod tests {
     /// A body on the model's own dynamics held still by force `tau` against disturbance `d`.
     #[test]
     fn observer_finds_a_steady_force() {
-        let p = params();
+        let p = ModelParams::default_controller();
         let mut obs =
             DisturbanceObserver::new(OffsetFree::Observer, noise(1e-4, 1e-4), 0.0, [1.5; 3], 0);
         // Plant: v' = v + T/m (τ + d − D v − Dnl |v| v), τ = 0, d = 0.3 N on x.
@@ -391,7 +386,7 @@ mod tests {
     fn integral_integrates_the_error_within_its_limit() {
         let mut obs =
             DisturbanceObserver::new(OffsetFree::Integral, noise(1e-4, 1e-4), 2.0, [0.5; 3], 0);
-        let p = params();
+        let p = ModelParams::default_controller();
         // A robot held (0.1, −0.2) m off the reference for `steps` steps.
         let mut run = |steps: usize| {
             let mut last = Vector3::zeros();

@@ -232,11 +232,6 @@ mod tests {
     use crate::control::model::ModelParams;
     use clarabel::algebra::TriangularMatrixChecks;
 
-    /// The default controller's model (6.5 kg, D_l 2/2/3, D_nl 18/18/30).
-    fn params() -> ModelParams {
-        ModelParams::of(&crate::scenario::ControllerConfig::default())
-    }
-
     fn weights() -> QpWeights {
         QpWeights {
             q_position_pm2: [10.0, 7.0, 5.0],
@@ -262,7 +257,7 @@ mod tests {
         nc: usize,
     ) -> (Prediction, Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
         let pred = Prediction::new(
-            &params(),
+            &ModelParams::default_controller(),
             dims,
             &Vector3::new(0.1, -0.2, -0.5),
             &Vector3::new(0.05, -0.02, 0.01),
