@@ -15,6 +15,9 @@ use shoal::scenario::{CameraConfig, PoolBounds};
 use shoal::sensing::render::{marker_rgb, BodyKind, Renderer, Scene, SceneBody, OBSTACLE_RGB};
 use shoal::sensing::CameraModel;
 
+mod common;
+use common::cpu_s;
+
 const POOL: PoolBounds = PoolBounds {
     length_m: 3.3,
     width_m: 2.2,
@@ -69,24 +72,6 @@ fn bodies() -> Vec<SceneBody> {
             OBSTACLE_RGB,
         ),
     ]
-}
-
-/// Seconds of CPU this process has used (all threads: the software rasterizer's included).
-fn cpu_s() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    let fields: Vec<&str> = stat
-        .rsplit_once(") ")
-        .map_or(Vec::new(), |(_, rest)| rest.split(' ').collect());
-    let ticks = |i: usize| {
-        fields
-            .get(i)
-            .and_then(|f| f.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    // utime and stime, in clock ticks of 1/100 s on Linux.
-    (ticks(11) + ticks(12)) / 100.0
 }
 
 struct Case {

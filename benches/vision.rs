@@ -3,7 +3,9 @@
 //!
 //! `cargo bench --bench vision` prints a p50/p99 table of `Tracker::detect` per frame for
 //! tracked bodies (windows around the predictions) and for lost ones (coarse full-frame scan),
-//! then criterion's own estimates. `-- --quick` shortens criterion.
+//! (wall clock, and CPU time per frame: on a shared machine the wall clock is not meaningful),
+//! then criterion's own estimates. `-- --quick` shortens criterion; `-- --table-only` stops
+//! after the table.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -13,6 +15,9 @@ use nalgebra::{Vector2, Vector3};
 use shoal::scenario::{CameraConfig, PoolBounds, TrackerConfig};
 use shoal::sensing::synthetic::{draw_frame, SceneBody, SceneBodyKind, SceneStyle};
 use shoal::sensing::{Appearance, CameraModel, Target, Tracker};
+
+mod common;
+use common::cpu_s;
 
 struct Frame {
     image: image::RgbImage,
@@ -79,18 +84,22 @@ fn targets(f: &Frame, lost: bool) -> Vec<Target> {
         .collect()
 }
 
+/// Passes over the frames in the table (enough CPU time for `/proc`'s 10 ms ticks).
+const REPEATS: usize = 25;
+
 fn table(tracker: &mut Tracker, camera: &CameraModel, frames: &[Frame]) {
     println!(
         "\nTracker::detect at 1024², 3 bodies ({} frames)",
         frames.len()
     );
     println!(
-        "{:<10} {:>9} {:>9} {:>9}",
-        "mode", "p50 ms", "p99 ms", "max ms"
+        "{:<10} {:>9} {:>9} {:>9} {:>13}",
+        "mode", "p50 ms", "p99 ms", "max ms", "CPU ms/frame"
     );
     for (name, lost) in [("tracked", false), ("lost", true)] {
         let mut ms: Vec<f64> = Vec::new();
-        for _ in 0..5 {
+        let c0 = cpu_s();
+        for _ in 0..REPEATS {
             for f in frames {
                 let t = targets(f, lost);
                 let start = Instant::now();
@@ -98,14 +107,16 @@ fn table(tracker: &mut Tracker, camera: &CameraModel, frames: &[Frame]) {
                 ms.push(start.elapsed().as_secs_f64() * 1e3);
             }
         }
+        let cpu_ms = (cpu_s() - c0) * 1e3 / ms.len() as f64;
         ms.sort_by(|a, b| a.total_cmp(b));
         let q = |p: f64| ms[((ms.len() - 1) as f64 * p).round() as usize];
         println!(
-            "{:<10} {:>9.3} {:>9.3} {:>9.3}",
+            "{:<10} {:>9.3} {:>9.3} {:>9.3} {:>13.3}",
             name,
             q(0.5),
             q(0.99),
-            ms[ms.len() - 1]
+            ms[ms.len() - 1],
+            cpu_ms
         );
     }
     println!();
@@ -121,6 +132,9 @@ fn main() {
     let frames = frames(&camera, 40);
     let mut tracker = Tracker::new(&TrackerConfig::default());
     table(&mut tracker, &camera, &frames);
+    if std::env::args().any(|a| a == "--table-only") {
+        return;
+    }
 
     let mut c = Criterion::default().configure_from_args();
     for (name, lost) in [("detect_tracked_1024", false), ("detect_lost_1024", true)] {

@@ -12,8 +12,10 @@
 // obstacles are drawn over it (hidden where the static layer is nearer; legs and posts as
 // meshes, shells and balls ray cast per pixel: vs_impostor + fs_impostor) with the same
 // lighting.
-// With lens distortion the frame is drawn in linear light (fs_static, then the same draws) and
-// fs_post resamples it through the radial distortion before finishing.
+// With lens distortion the frame is drawn in linear light (from the static layer's linear
+// image, drawn once per pose by fs_static, then the same draws) and fs_post resamples it
+// through the radial distortion (the lens map, drawn once per pose by fs_lens_map) before
+// finishing.
 // Sensor noise is added on the CPU as the image is read back (seeded, per frame).
 //
 // Effects and the part of the scene a pipeline draws switch with pipeline-overridable
@@ -78,6 +80,8 @@ struct Frame {
 // fs_post only: the scene pass's linear light and its (clamping, bilinear) sampler.
 @group(1) @binding(0) var scene: texture_2d<f32>;
 @group(1) @binding(1) var scene_sampler: sampler;
+// fs_post only: the lens map (fs_lens_map's output).
+@group(1) @binding(2) var lens_map: texture_2d<f32>;
 // The frame's draws: the static layer (fs_bake's output) and its depth.
 @group(2) @binding(0) var layer: texture_2d<f32>;
 @group(2) @binding(1) var layer_depth: texture_depth_2d;
@@ -398,9 +402,9 @@ fn floor_point(dir: vec3<f32>) -> vec2<f32> {
     return hit + dir.xy * (frame.floor.x / sqrt(max(n * n - sin2, 1e-6)));
 }
 
-// The static layer as it is: finished without glare (with a pinhole lens, drawn once into the
-// image every frame starts from), or its linear light (with lens distortion, every frame).
-// Black where it shows nothing.
+// The static layer as it is, drawn once per pose into the image every frame starts from:
+// finished without glare (pinhole lens), or its linear light (lens distortion). Black where it
+// shows nothing.
 @fragment
 fn fs_static(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let s = textureLoad(layer, vec2<i32>(frag.xy), 0);
@@ -571,18 +575,24 @@ fn vs_fullscreen(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> 
 // ---------------------------------------------------------------------------------------------
 // Post pass (only with lens distortion): resample the scene through the lens, then finish.
 
+// Each output pixel's undistorted normalised coordinates (the lens map, drawn once per camera
+// pose): invert x_d = x_u (1 + k1 r² + k2 r⁴) by fixed-point iteration.
 @fragment
-fn fs_post(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
-    let f = frame.intrinsics.x;
-    let principal = frame.intrinsics.yz;
-    // This output pixel's undistorted normalised coordinates: invert
-    // x_d = x_u (1 + k1 r² + k2 r⁴) by fixed-point iteration.
-    let xd = (frag.xy - principal) / f;
+fn fs_lens_map(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+    let xd = (frag.xy - frame.intrinsics.yz) / frame.intrinsics.x;
     var xu = xd;
     for (var k = 0; k < 10; k++) {
         let r2 = dot(xu, xu);
         xu = xd / (1.0 + frame.lens.x * r2 + frame.lens.y * r2 * r2);
     }
+    return vec4<f32>(xu, 0.0, 1.0);
+}
+
+@fragment
+fn fs_post(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+    let f = frame.intrinsics.x;
+    let principal = frame.intrinsics.yz;
+    let xu = textureLoad(lens_map, vec2<i32>(frag.xy), 0).xy;
     let src = principal + f * xu;
     let inside = all(src >= vec2<f32>(0.0)) && all(src <= frame.lens.zw);
     let sampled = textureSampleLevel(scene, scene_sampler, src / frame.lens.zw, 0.0).rgb;

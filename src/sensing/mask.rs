@@ -4,33 +4,57 @@
 //! They give exactly what `imageproc::morphology::{open_mut, close_mut}` (`Norm::LInf`) and
 //! `imageproc::region_labelling::connected_components` (`Connectivity::Eight`) give — the same
 //! pixels, and components numbered in the raster order of their first pixel — without a
-//! distance transform or a label image per call: the tracker runs them on a few windows of
-//! every frame.
+//! distance transform or a label image per call, 64 pixels to a machine word: the tracker
+//! runs them on a few windows of every frame.
 
-/// A `width × height` binary image, row by row.
+/// A `width × height` binary image, row by row, 64 pixels to a word (bit `i` of word `j` of a
+/// row is pixel `64 j + i`; bits past `width` are 0): the morphology works on whole words.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub(crate) struct Mask {
     width: usize,
     height: usize,
-    on: Vec<bool>,
+    /// Words per row.
+    stride: usize,
+    bits: Vec<u64>,
 }
 
 impl Mask {
     /// A mask of `width × height` with pixel (x, y) set where `set(x, y)`.
     pub fn from_fn(width: usize, height: usize, mut set: impl FnMut(usize, usize) -> bool) -> Self {
-        let mut on = Vec::with_capacity(width * height);
+        let stride = width.div_ceil(64);
+        let mut bits = vec![0u64; stride * height];
         for y in 0..height {
+            let row = &mut bits[y * stride..(y + 1) * stride];
             for x in 0..width {
-                on.push(set(x, y));
+                if set(x, y) {
+                    row[x / 64] |= 1 << (x % 64);
+                }
             }
         }
-        Self { width, height, on }
+        Self {
+            width,
+            height,
+            stride,
+            bits,
+        }
     }
 
     /// Whether pixel (x, y) is set.
-    #[cfg(test)]
     pub fn get(&self, x: usize, y: usize) -> bool {
-        self.on[y * self.width + x]
+        self.bits[y * self.stride + x / 64] >> (x % 64) & 1 == 1
+    }
+
+    /// The bits of the last word of a row that are pixels.
+    fn last_word_mask(&self) -> u64 {
+        match self.width % 64 {
+            0 => u64::MAX,
+            r => (1u64 << r) - 1,
+        }
+    }
+
+    /// Number of set pixels.
+    fn count(&self) -> usize {
+        self.bits.iter().map(|w| w.count_ones() as usize).sum()
     }
 
     /// Opening (erosion, then dilation) with the square of half-side `k`.
@@ -48,41 +72,63 @@ impl Mask {
     /// Dilation (`grow`: set within Chebyshev distance `k` of a set pixel) or erosion (keep the
     /// pixels farther than `k` from every unset one; outside the image counts as neither).
     fn morph(&mut self, k: u8, grow: bool) {
-        let (w, h) = (self.width, self.height);
+        let (w, h, stride) = (self.width, self.height, self.stride);
         if w == 0 || h == 0 {
             return;
         }
+        let last = self.last_word_mask();
         // Without a pixel to measure from, imageproc's distance is its cap, min(w + h, 255):
         // everything is set (dilation) or unset (erosion) when that cap is within k.
-        if !self.on.contains(&grow) {
+        let set = self.count();
+        if (grow && set == 0) || (!grow && set == w * h) {
             let capped = (w + h).min(255) <= usize::from(k);
-            self.on.fill(if grow { capped } else { !capped });
+            let fill = if grow { capped } else { !capped };
+            for row in self.bits.chunks_exact_mut(stride) {
+                row.fill(if fill { u64::MAX } else { 0 });
+                row[stride - 1] &= last;
+            }
             return;
         }
         let k = usize::from(k);
-        // Separable: along rows, then along columns; true where any (grow) or all (erode)
-        // pixels of the window, clipped to the image, are set.
-        let mut rows = vec![false; w * h];
+        // Separable: along rows (k one-pixel steps, words shifted with the neighbours' carry
+        // bits), then along columns; true where any (grow) or all (erode) pixels of the window,
+        // clipped to the image, are set. Clipping is the same as counting the outside as unset
+        // (grow) or set (erode).
+        let outside = if grow { 0 } else { u64::MAX };
+        let mut row = vec![0u64; stride];
+        let mut rows = vec![0u64; stride * h];
         for y in 0..h {
-            let src = &self.on[y * w..(y + 1) * w];
-            for x in 0..w {
-                let window = &src[x.saturating_sub(k)..(x + k + 1).min(w)];
-                rows[y * w + x] = if grow {
-                    window.iter().any(|&v| v)
-                } else {
-                    window.iter().all(|&v| v)
-                };
+            row.copy_from_slice(&self.bits[y * stride..(y + 1) * stride]);
+            row[stride - 1] |= outside & !last;
+            for _ in 0..k {
+                let mut carry_in = outside >> 63;
+                for j in 0..stride {
+                    let word = row[j];
+                    let from_left = (word << 1) | carry_in;
+                    let next = if j + 1 < stride { row[j + 1] } else { outside };
+                    let from_right = (word >> 1) | (next << 63);
+                    carry_in = word >> 63;
+                    row[j] = if grow {
+                        word | from_left | from_right
+                    } else {
+                        word & from_left & from_right
+                    };
+                }
+                // Padding bits stay what the outside is.
+                row[stride - 1] = (row[stride - 1] & last) | (outside & !last);
             }
+            row[stride - 1] &= last;
+            rows[y * stride..(y + 1) * stride].copy_from_slice(&row);
         }
         for y in 0..h {
             let (y0, y1) = (y.saturating_sub(k), (y + k + 1).min(h));
-            for x in 0..w {
-                let mut column = (y0..y1).map(|yy| rows[yy * w + x]);
-                self.on[y * w + x] = if grow {
-                    column.any(|v| v)
-                } else {
-                    column.all(|v| v)
-                };
+            let out = &mut self.bits[y * stride..(y + 1) * stride];
+            out.copy_from_slice(&rows[y0 * stride..(y0 + 1) * stride]);
+            for yy in y0 + 1..y1 {
+                let src = &rows[yy * stride..(yy + 1) * stride];
+                for (o, s) in out.iter_mut().zip(src) {
+                    *o = if grow { *o | s } else { *o & s };
+                }
             }
         }
     }
@@ -104,7 +150,7 @@ impl Mask {
         }
         for y in 0..h {
             for x in 0..w {
-                if !self.on[y * w + x] {
+                if !self.get(x, y) {
                     continue;
                 }
                 let mut neighbours = [0u32; 4];

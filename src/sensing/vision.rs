@@ -8,7 +8,9 @@
 //!    lost is searched for by a coarse scan of the whole frame (every `acquire_stride_px`-th pixel),
 //!    whose blobs become windows. Overlapping windows are merged so no blob is cut in two.
 //! 2. **Threshold** each window to a binary image: marker pixels by hue (nearest palette hue,
-//!    within `hue_tolerance_deg`), saturation and value; obstacle pixels by a low value.
+//!    within `hue_tolerance_deg`), saturation and value; obstacle pixels by a low value. Most
+//!    of a window is water: exact integer gates, tabulated once from the same floating-point
+//!    tests, refuse it without a division or a hue.
 //! 3. **Morphological cleaning:** opening (removes grout lines, noise, thin legs) then closing
 //!    (fills highlights), with a square structuring element (`mask`: what
 //!    `imageproc::morphology` gives with `Norm::LInf`, without its distance transforms).
@@ -187,6 +189,77 @@ pub struct Tracker {
     dark_above: u8,
     /// Disc templates by radius in quarter pixels.
     templates: BTreeMap<u32, GrayImage>,
+    /// Integer gates of a marker's soft membership (see [`MarkerGate`]), per palette colour.
+    marker_gates: Vec<MarkerGate>,
+    /// Per brightest channel `max`: the smallest `max − min` from which on a pixel is refused
+    /// as dark, even softly (256: none); tabulated from `classify_dark`, so exact.
+    dark_min_spread: [u16; 256],
+}
+
+/// Exact integer tests for the pixels that cannot belong to a marker, even softly, so that
+/// most of a window (the water) is refused without a division: the first checks of
+/// `classify` for `Appearance::Marker`, tabulated from the same floating-point functions.
+#[derive(Debug, Clone)]
+struct MarkerGate {
+    /// Per brightest channel `max`: the smallest `max − min` whose saturation reaches half
+    /// `min_saturation` (256: none). Saturation grows with `max − min` for a fixed `max`
+    /// (IEEE arithmetic is monotonic), so one bound per `max` is exact.
+    min_spread: [u16; 256],
+    /// Whether some hue of each sector (brightest channel r, g, b, in `hue`'s order of ties)
+    /// is within 1.5 × `hue_tolerance_deg` of the marker's hue.
+    sector_possible: [bool; 3],
+}
+
+impl MarkerGate {
+    fn new(cfg: &TrackerConfig, hue_deg: f64) -> Self {
+        let s0 = 0.5 * cfg.min_saturation;
+        let v0 = 0.5 * cfg.min_value;
+        let mut min_spread = [256u16; 256];
+        for (max, bound) in min_spread.iter_mut().enumerate() {
+            let max = max as u8;
+            // The same test `classify` makes: refused where s < s0 or v < v0.
+            if let Some(spread) = (0..=max).find(|&d| {
+                let (s, v) = saturation_value([max, max - d, max - d]);
+                !(s < s0 || v < v0)
+            }) {
+                *bound = u16::from(spread);
+            }
+        }
+        // Hue ranges of the sectors (red: through 0; a grey pixel's hue is 0, red's too).
+        let reach = 1.5 * cfg.hue_tolerance_deg + 1e-6;
+        let near = |a: f64, b: f64| {
+            (a..=b).contains(&hue_deg)
+                || hue_distance_deg(hue_deg, a) <= reach
+                || hue_distance_deg(hue_deg, b % 360.0) <= reach
+        };
+        let sector_possible = [
+            near(0.0, 60.0) || near(300.0, 360.0),
+            near(60.0, 180.0),
+            near(180.0, 300.0),
+        ];
+        Self {
+            min_spread,
+            sector_possible,
+        }
+    }
+
+    /// False where pixel `p` is certainly not the marker's, not even softly.
+    fn may_be(&self, p: [u8; 3]) -> bool {
+        let [r, g, b] = p;
+        let max = r.max(g).max(b);
+        let min = r.min(g).min(b);
+        if u16::from(max - min) < self.min_spread[usize::from(max)] {
+            return false;
+        }
+        let sector = if max == r {
+            0
+        } else if max == g {
+            1
+        } else {
+            2
+        };
+        self.sector_possible[sector]
+    }
 }
 
 /// Hue (deg, [0, 360)), saturation and value (0–1) of a pixel.
@@ -235,17 +308,37 @@ impl Tracker {
     /// A tracker for `config` (validated).
     pub fn new(config: &TrackerConfig) -> Self {
         let cfg = config.clone();
-        let palette_hue_deg = cfg.marker_palette_rgb.iter().map(|c| hue(*c)).collect();
+        let palette_hue_deg: Vec<f64> = cfg.marker_palette_rgb.iter().map(|c| hue(*c)).collect();
         // The soft membership fades to 0 at 1.5 × each threshold (`classify`): the largest
         // byte that can still count, and a margin of one for rounding.
         let fade_end = 1.5 * cfg.dark_max_value.max(cfg.grey_max_value) * 255.0;
         let dark_above = (fade_end.ceil() + 1.0).clamp(0.0, 255.0) as u8;
-        Self {
-            cfg,
-            palette_hue_deg,
+        let mut tracker = Self {
+            cfg: cfg.clone(),
+            palette_hue_deg: palette_hue_deg.clone(),
             dark_above,
             templates: BTreeMap::new(),
+            marker_gates: Vec::new(),
+            dark_min_spread: [256; 256],
+        };
+        // Per brightest channel, the smallest spread (max − min) from which on every pixel is
+        // refused as dark: refusal only grows with the spread (saturation) for a fixed value.
+        for max in 0..=255u8 {
+            let refused = |d: u8| tracker.classify_dark([max, max - d, max - d]) == (false, 0.0);
+            let mut bound = 256u16;
+            for d in (0..=max).rev() {
+                if !refused(d) {
+                    break;
+                }
+                bound = u16::from(d);
+            }
+            tracker.dark_min_spread[usize::from(max)] = bound;
         }
+        tracker.marker_gates = palette_hue_deg
+            .iter()
+            .map(|h| MarkerGate::new(&cfg, *h))
+            .collect();
+        tracker
     }
 
     /// The configuration in use.
@@ -299,41 +392,56 @@ impl Tracker {
         match appearance {
             Appearance::Dark => {
                 // Far too bright for either test (most of the water): no division needed.
-                if p[0].max(p[1]).max(p[2]) > self.dark_above {
+                let (max, min) = (p[0].max(p[1]).max(p[2]), p[0].min(p[1]).min(p[2]));
+                if max > self.dark_above
+                    || u16::from(max - min) >= self.dark_min_spread[usize::from(max)]
+                {
                     return (false, 0.0);
                 }
-                let (s, v) = saturation_value(p);
-                // 1 at and below a threshold, fading to 0 at 1.5× it: shading inside the
-                // body must not pull the centroid, only partly covered edge pixels should.
-                let fade =
-                    |x: f64, max: f64| ((1.5 * max - x) / (0.5 * max).max(1e-9)).clamp(0.0, 1.0);
-                let (dmax, gmax, smax) = (
-                    self.cfg.dark_max_value,
-                    self.cfg.grey_max_value,
-                    self.cfg.grey_max_saturation,
-                );
-                // Dark of any hue, or a brighter neutral grey: a black body under the
-                // surface's glare (the water and the lane lines are blue, not grey).
-                let yes = v <= dmax || (v <= gmax && s <= smax);
-                let soft = fade(v, dmax).max(fade(v, gmax) * fade(s, smax));
-                (yes, soft)
+                self.classify_dark(p)
             }
             Appearance::Marker(k) => {
-                let (s, v) = saturation_value(p);
-                let s0 = 0.5 * self.cfg.min_saturation;
-                if s < s0 || v < 0.5 * self.cfg.min_value {
+                if self.marker_gates.get(k).is_some_and(|g| !g.may_be(p)) {
                     return (false, 0.0);
                 }
-                let h = hue(p);
-                let hk = self.palette_hue_deg.get(k).copied().unwrap_or(0.0);
-                if hue_distance_deg(h, hk) > 1.5 * self.cfg.hue_tolerance_deg {
-                    return (false, 0.0);
-                }
-                let yes = self.marker_of_hsv(h, s, v) == Some(k);
-                let soft = ((s - s0) / (self.cfg.min_saturation - s0).max(1e-9)).clamp(0.0, 1.0);
-                (yes, soft)
+                self.classify_marker(p, k)
             }
         }
+    }
+
+    /// `classify` for `Appearance::Dark`, without the integer gates.
+    fn classify_dark(&self, p: [u8; 3]) -> (bool, f64) {
+        let (s, v) = saturation_value(p);
+        // 1 at and below a threshold, fading to 0 at 1.5× it: shading inside the
+        // body must not pull the centroid, only partly covered edge pixels should.
+        let fade = |x: f64, max: f64| ((1.5 * max - x) / (0.5 * max).max(1e-9)).clamp(0.0, 1.0);
+        let (dmax, gmax, smax) = (
+            self.cfg.dark_max_value,
+            self.cfg.grey_max_value,
+            self.cfg.grey_max_saturation,
+        );
+        // Dark of any hue, or a brighter neutral grey: a black body under the
+        // surface's glare (the water and the lane lines are blue, not grey).
+        let yes = v <= dmax || (v <= gmax && s <= smax);
+        let soft = fade(v, dmax).max(fade(v, gmax) * fade(s, smax));
+        (yes, soft)
+    }
+
+    /// `classify` for `Appearance::Marker(k)`, without the integer gates.
+    fn classify_marker(&self, p: [u8; 3], k: usize) -> (bool, f64) {
+        let (s, v) = saturation_value(p);
+        let s0 = 0.5 * self.cfg.min_saturation;
+        if s < s0 || v < 0.5 * self.cfg.min_value {
+            return (false, 0.0);
+        }
+        let h = hue(p);
+        let hk = self.palette_hue_deg.get(k).copied().unwrap_or(0.0);
+        if hue_distance_deg(h, hk) > 1.5 * self.cfg.hue_tolerance_deg {
+            return (false, 0.0);
+        }
+        let yes = self.marker_of_hsv(h, s, v) == Some(k);
+        let soft = ((s - s0) / (self.cfg.min_saturation - s0).max(1e-9)).clamp(0.0, 1.0);
+        (yes, soft)
     }
 
     /// Soft membership image of `rect`, 0–255.
@@ -882,6 +990,7 @@ fn disc_template(radius_px: f64) -> GrayImage {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
 
     #[test]
     fn hsv_of_markers() {
@@ -890,6 +999,37 @@ mod tests {
         let (h, _, _) = hsv([230, 30, 30]);
         assert!(h.abs() < 1e-9);
         assert!((hue_distance_deg(350.0, 10.0) - 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn integer_gates_refuse_only_what_classify_refuses() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for cfg in [
+            TrackerConfig::default(),
+            TrackerConfig {
+                min_saturation: 0.0,
+                min_value: 0.0,
+                hue_tolerance_deg: 60.0,
+                marker_palette_rgb: vec![[0, 0, 255], [0, 255, 0], [255, 0, 255]],
+                ..TrackerConfig::default()
+            },
+        ] {
+            let t = Tracker::new(&cfg);
+            let grid = (0..=255u8).step_by(5).flat_map(|r| {
+                (0..=255u8)
+                    .step_by(5)
+                    .flat_map(move |g| (0..=255u8).step_by(5).map(move |b| [r, g, b]))
+            });
+            let random: Vec<[u8; 3]> = (0..100_000).map(|_| rng.random()).collect();
+            for p in grid.chain(random) {
+                for (k, gate) in t.marker_gates.iter().enumerate() {
+                    if !gate.may_be(p) {
+                        assert_eq!(t.classify_marker(p, k), (false, 0.0), "{p:?} marker {k}");
+                    }
+                }
+                assert_eq!(t.classify(p, Appearance::Dark), t.classify_dark(p), "{p:?}");
+            }
+        }
     }
 
     #[test]

@@ -8,7 +8,7 @@ use super::mesh::{
     Instance, MeshBuffers, Vertex, PART_BODIES, PART_POOL, RASTERIZED, RAY_CAST, STATIC_PARTS,
 };
 use super::scene::Batches;
-use super::textures::{Targets, DEPTH_FORMAT, LAYER_FORMAT, OUTPUT_FORMAT};
+use super::textures::{Targets, DEPTH_FORMAT, LAYER_FORMAT, LENS_MAP_FORMAT, OUTPUT_FORMAT};
 use super::uniforms::FrameUniform;
 use crate::scenario::CameraConfig;
 
@@ -18,8 +18,8 @@ const CAMERA_WGSL: &str = include_str!("../../../shaders/camera.wgsl");
 pub(super) struct Pipelines {
     /// The static layer's pipelines, one per part of [`STATIC_PARTS`] (camera.wgsl's `PART`).
     pub bake: [wgpu::RenderPipeline; 3],
-    /// The static layer as it is (`fs_static`): finished once with a pinhole lens, the start
-    /// of every frame's linear light with lens distortion.
+    /// The static layer as it is (`fs_static`), drawn once per pose into the image every
+    /// frame starts from: finished (a pinhole lens) or its linear light (lens distortion).
     pub static_image: wgpu::RenderPipeline,
     /// The frame's water: around the floor (no caustics) and over the floor or the deep
     /// (caustics), inside the frame uniform's rectangles.
@@ -31,6 +31,8 @@ pub(super) struct Pipelines {
     pub spheres: wgpu::RenderPipeline,
     /// The lens pass: only with lens distortion.
     pub post: Option<wgpu::RenderPipeline>,
+    /// The lens map (drawn once per pose): only with lens distortion.
+    pub lens_map: Option<wgpu::RenderPipeline>,
     /// Bind group 0: the frame uniform, the floor tiles and their sampler, the caustic cells.
     pub frame_bind_group: wgpu::BindGroup,
     /// Layout of the lens pass's bind group 1 (the linear scene and its sampler).
@@ -134,7 +136,11 @@ impl Pipelines {
         });
         let post_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("linear scene"),
-            entries: &[texture_entry(0, true), sampler_entry(1)],
+            entries: &[
+                texture_entry(0, true),
+                sampler_entry(1),
+                texture_entry(2, false),
+            ],
         });
         let layer_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("static layer"),
@@ -225,12 +231,23 @@ impl Pipelines {
             pass("vs_impostor", "fs_impostor", target, NEARER),
             effects,
         );
+        let constants = effects.constants(PART_POOL);
         let post = effects.distorts.then(|| {
-            post_pipeline(
+            fullscreen_pipeline(
                 device,
                 &module,
                 &[&frame_layout, &post_layout],
-                &effects.constants(PART_POOL),
+                ("fs_post", OUTPUT_FORMAT),
+                &constants,
+            )
+        });
+        let lens_map = effects.distorts.then(|| {
+            fullscreen_pipeline(
+                device,
+                &module,
+                &[&frame_layout],
+                ("fs_lens_map", LENS_MAP_FORMAT),
+                &constants,
             )
         });
         Self {
@@ -241,6 +258,7 @@ impl Pipelines {
             bodies,
             spheres,
             post,
+            lens_map,
             frame_bind_group,
             post_layout,
             post_sampler,
@@ -250,8 +268,8 @@ impl Pipelines {
     }
 
     /// Encodes the static layer into `targets`: the instances of the static parts of `batches`,
-    /// already in `meshes`' instance buffer (in `batches`' order); with a pinhole lens, then
-    /// its finished image.
+    /// already in `meshes`' instance buffer (in `batches`' order); then the image every frame
+    /// starts from and, with lens distortion, the lens map.
     pub fn encode_bake(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -286,7 +304,8 @@ impl Pipelines {
                 meshes.draw_part(&mut pass, batches, part, &RASTERIZED);
             }
         }
-        if let Some(finished) = targets.finished_view() {
+        {
+            let finished = targets.finished_view();
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("static layer finished"),
                 color_attachments: &[colour_attachment(finished, Some(wgpu::Color::BLACK))],
@@ -304,9 +323,12 @@ impl Pipelines {
             pass.set_pipeline(&self.static_image);
             pass.draw(0..3, 0..1);
         }
+        if let (Some(pipeline), Some(lens)) = (&self.lens_map, &targets.linear) {
+            self.encode_fullscreen(encoder, "lens map", &lens.map_view, pipeline, None);
+        }
     }
 
-    /// Encodes one frame into `targets`: from the static layer (its finished image, or its
+    /// Encodes one frame into `targets`: from the static layer's image (finished, or its
     /// linear light), the water with this frame's glare and caustics, the bodies of `batches`
     /// (instances already in `meshes`' buffer), then the lens pass if there is one.
     pub fn encode_frame(
@@ -318,13 +340,13 @@ impl Pipelines {
     ) {
         targets.encode_start(encoder);
         {
-            let (target, clear) = match &targets.linear {
-                Some((view, _)) => (view, Some(wgpu::Color::BLACK)),
-                None => (&targets.output_view, None),
-            };
+            let target = targets
+                .linear
+                .as_ref()
+                .map_or(&targets.output_view, |l| &l.view);
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("frame"),
-                color_attachments: &[colour_attachment(target, clear)],
+                color_attachments: &[colour_attachment(target, None)],
                 depth_stencil_attachment: depth_attachment(
                     &targets.depth_view,
                     true,
@@ -336,10 +358,6 @@ impl Pipelines {
             });
             pass.set_bind_group(0, &self.frame_bind_group, &[]);
             pass.set_bind_group(2, &targets.layer_bind_group, &[]);
-            if targets.linear.is_some() {
-                pass.set_pipeline(&self.static_image);
-                pass.draw(0..3, 0..1);
-            }
             // The floor's rectangle (6 vertices), then the strips around it (24).
             pass.set_pipeline(&self.floor);
             pass.draw(0..6, 0..1);
@@ -351,23 +369,36 @@ impl Pipelines {
             pass.set_pipeline(&self.spheres);
             meshes.draw_part(&mut pass, batches, PART_BODIES, &RAY_CAST);
         }
-        if let (Some(pipeline), Some((_, bind_group))) = (&self.post, &targets.linear) {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("lens"),
-                color_attachments: &[colour_attachment(
-                    &targets.output_view,
-                    Some(wgpu::Color::BLACK),
-                )],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &self.frame_bind_group, &[]);
-            pass.set_bind_group(1, bind_group, &[]);
-            pass.draw(0..3, 0..1);
+        if let (Some(pipeline), Some(lens)) = (&self.post, &targets.linear) {
+            let lens = Some(&lens.bind_group);
+            self.encode_fullscreen(encoder, "lens", &targets.output_view, pipeline, lens);
         }
+    }
+
+    /// Encodes one full-screen triangle of `pipeline` into `target` (cleared first), with the
+    /// frame's bind group and, as group 1, `group1`.
+    fn encode_fullscreen(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        label: &str,
+        target: &wgpu::TextureView,
+        pipeline: &wgpu::RenderPipeline,
+        group1: Option<&wgpu::BindGroup>,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some(label),
+            color_attachments: &[colour_attachment(target, Some(wgpu::Color::BLACK))],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &self.frame_bind_group, &[]);
+        if let Some(group) = group1 {
+            pass.set_bind_group(1, group, &[]);
+        }
+        pass.draw(0..3, 0..1);
     }
 }
 
@@ -478,25 +509,28 @@ fn scene_pipeline(
     })
 }
 
-/// The lens pass: one full-screen triangle resampling the linear scene through the lens, then
-/// finishing each pixel into the camera image (bind groups `layouts`: frame, linear scene).
-fn post_pipeline(
+/// One full-screen triangle drawn by `fragment` into `format` (bind groups `layouts`): the
+/// lens pass (resampling the linear scene through the lens, then finishing each pixel into the
+/// camera image) and the lens map.
+fn fullscreen_pipeline(
     device: &wgpu::Device,
     module: &wgpu::ShaderModule,
-    layouts: &[&wgpu::BindGroupLayout; 2],
+    layouts: &[&wgpu::BindGroupLayout],
+    (fragment, format): (&str, wgpu::TextureFormat),
     constants: &[(&str, f64)],
 ) -> wgpu::RenderPipeline {
     let options = wgpu::PipelineCompilationOptions {
         constants,
         ..Default::default()
     };
+    let groups: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
     let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("post"),
-        bind_group_layouts: &[Some(layouts[0]), Some(layouts[1])],
+        label: Some(fragment),
+        bind_group_layouts: &groups,
         immediate_size: 0,
     });
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("post"),
+        label: Some(fragment),
         layout: Some(&layout),
         vertex: wgpu::VertexState {
             module,
@@ -509,10 +543,10 @@ fn post_pipeline(
         multisample: Default::default(),
         fragment: Some(wgpu::FragmentState {
             module,
-            entry_point: Some("fs_post"),
+            entry_point: Some(fragment),
             compilation_options: options.clone(),
             targets: &[Some(wgpu::ColorTargetState {
-                format: OUTPUT_FORMAT,
+                format,
                 blend: None,
                 write_mask: wgpu::ColorWrites::ALL,
             })],

@@ -16,6 +16,9 @@ pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth3
 /// The static layer: linear light (half floats are plenty: 11 bits of mantissa, a tenth of an
 /// 8-bit step) and what the pixel shows (camera.wgsl's `fs_bake`).
 pub(super) const LAYER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+/// The lens map: each output pixel's undistorted normalised coordinates (camera.wgsl's
+/// `fs_lens_map`).
+pub(super) const LENS_MAP_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg32Float;
 const FLOOR_TILES_PNG: &[u8] = include_bytes!("../../../assets/floor_tiles.png");
 /// Size of the caustic cell texture, texels per side.
 const CAUSTIC_TEXELS: usize = 512;
@@ -205,15 +208,26 @@ pub(super) struct Targets {
     pub layer_view: wgpu::TextureView,
     pub layer_depth_view: wgpu::TextureView,
     pub layer_bind_group: wgpu::BindGroup,
-    /// With a pinhole lens: the static layer finished (the image every frame starts from).
-    finished: Option<(wgpu::Texture, wgpu::TextureView)>,
+    /// The image every frame starts from, drawn once per pose: the static layer finished (a
+    /// pinhole lens) or its linear light (lens distortion).
+    finished: (wgpu::Texture, wgpu::TextureView),
     pub depth_view: wgpu::TextureView,
     output: wgpu::Texture,
     pub output_view: wgpu::TextureView,
-    /// With lens distortion: the linear-light scene and the post pass's bind group.
-    pub linear: Option<(wgpu::TextureView, wgpu::BindGroup)>,
+    /// With lens distortion: the linear-light scene, the lens map and the post pass's bind
+    /// group.
+    pub linear: Option<LensTargets>,
     readback: wgpu::Buffer,
     padded_row_bytes: u32,
+}
+
+/// With lens distortion: the frame's linear-light scene, the lens map (drawn once per pose)
+/// and the lens pass's bind group (both).
+pub(super) struct LensTargets {
+    texture: wgpu::Texture,
+    pub view: wgpu::TextureView,
+    pub map_view: wgpu::TextureView,
+    pub bind_group: wgpu::BindGroup,
 }
 
 /// What the lens pass samples the linear-light scene with: its format, the post pass's bind
@@ -279,25 +293,32 @@ impl Targets {
                 },
             ],
         });
-        let finished = lens.is_none().then(|| {
+        let finished = {
+            let format = lens.as_ref().map_or(OUTPUT_FORMAT, |l| l.format);
             let t = texture(
                 "static layer finished",
-                OUTPUT_FORMAT,
+                format,
                 U::RENDER_ATTACHMENT | U::COPY_SRC,
             );
             let view = t.create_view(&Default::default());
             (t, view)
-        });
+        };
         let output = texture(
             "camera image",
             OUTPUT_FORMAT,
             U::RENDER_ATTACHMENT | U::COPY_SRC | U::COPY_DST,
         );
         let linear = lens.map(|lens| {
-            let view = texture(
+            let linear = texture(
                 "linear scene",
                 lens.format,
-                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+                U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_DST,
+            );
+            let view = linear.create_view(&Default::default());
+            let map_view = texture(
+                "lens map",
+                LENS_MAP_FORMAT,
+                U::RENDER_ATTACHMENT | U::TEXTURE_BINDING,
             )
             .create_view(&Default::default());
             let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -312,9 +333,18 @@ impl Targets {
                         binding: 1,
                         resource: wgpu::BindingResource::Sampler(lens.sampler),
                     },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::TextureView(&map_view),
+                    },
                 ],
             });
-            (view, bind_group)
+            LensTargets {
+                texture: linear,
+                view,
+                map_view,
+                bind_group,
+            }
         });
         // Texture → buffer copies need rows padded to 256 bytes.
         let padded_row_bytes = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
@@ -345,13 +375,13 @@ impl Targets {
         self.width == width && self.height == height
     }
 
-    /// The view the static layer is finished into, with a pinhole lens.
-    pub fn finished_view(&self) -> Option<&wgpu::TextureView> {
-        self.finished.as_ref().map(|(_, view)| view)
+    /// The view the static layer is finished into (its linear light, with lens distortion).
+    pub fn finished_view(&self) -> &wgpu::TextureView {
+        &self.finished.1
     }
 
-    /// Encodes the copy every frame starts from (with a pinhole lens): the static layer's
-    /// finished image into the camera image.
+    /// Encodes the copy every frame starts from: the static layer's finished image into the
+    /// camera image (with lens distortion: its linear light into the linear scene).
     pub fn encode_start(&self, encoder: &mut wgpu::CommandEncoder) {
         let whole = |texture| wgpu::TexelCopyTextureInfo {
             texture,
@@ -364,9 +394,8 @@ impl Targets {
             height: self.height,
             depth_or_array_layers: 1,
         };
-        if let Some((finished, _)) = &self.finished {
-            encoder.copy_texture_to_texture(whole(finished), whole(&self.output), size);
-        }
+        let to = self.linear.as_ref().map_or(&self.output, |l| &l.texture);
+        encoder.copy_texture_to_texture(whole(&self.finished.0), whole(to), size);
     }
 
     /// Encodes the copy of the camera image into the readback buffer.
