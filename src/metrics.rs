@@ -9,6 +9,10 @@ use crate::model::Model;
 use crate::planning::Reference;
 use crate::scenario::SensingMode;
 use crate::sensing::{FrameReport, ObservationStatus};
+use crate::world::{ALL_PAIRS_MAX, PAIR_RANGE_M};
+
+/// Pairs of smallest minimum clearance a swarm's summary lists besides its near ones.
+pub const WORST_PAIRS: usize = 16;
 
 /// Kind of a monitored pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -631,11 +635,16 @@ impl Metrics {
             .collect()
     }
 
-    /// Per-pair summaries.
+    /// Per-pair summaries: every pair when there are at most [`ALL_PAIRS_MAX`]; else (a swarm)
+    /// every pair that touched or came within [`PAIR_RANGE_M`] of clearance, and the
+    /// [`WORST_PAIRS`] of smallest minimum clearance, in pair order.
     pub fn pair_summaries(&self) -> Vec<PairSummary> {
+        let keep = self.listed_pairs();
         self.pairs
             .iter()
-            .map(|p| PairSummary {
+            .zip(keep)
+            .filter(|(_, keep)| *keep)
+            .map(|(p, _)| PairSummary {
                 a: self.robot_ids[p.a].clone(),
                 b: match p.kind {
                     PairKindLabel::RobotRobot => self.robot_ids[p.b].clone(),
@@ -656,16 +665,43 @@ impl Metrics {
             .collect()
     }
 
+    /// Which pairs [`Metrics::pair_summaries`] lists, by pair index.
+    fn listed_pairs(&self) -> Vec<bool> {
+        let clearance = |p: &PairAcc| p.min_distance_m - p.radius_sum_m;
+        if self.pairs.len() <= ALL_PAIRS_MAX {
+            return vec![true; self.pairs.len()];
+        }
+        let mut keep: Vec<bool> = self
+            .pairs
+            .iter()
+            .map(|p| p.contacts > 0 || clearance(p) <= PAIR_RANGE_M)
+            .collect();
+        let mut order: Vec<usize> = (0..self.pairs.len())
+            .filter(|&k| clearance(&self.pairs[k]).is_finite())
+            .collect();
+        order.sort_by(|&a, &b| {
+            clearance(&self.pairs[a])
+                .total_cmp(&clearance(&self.pairs[b]))
+                .then(a.cmp(&b))
+        });
+        for k in order.into_iter().take(WORST_PAIRS) {
+            keep[k] = true;
+        }
+        keep
+    }
+
     /// Total physical contacts over all pairs (walls excluded).
     pub fn total_contacts(&self) -> u64 {
         self.pairs.iter().map(|p| p.contacts).sum()
     }
 
-    /// Minimum clearance over all pairs, m (None without pairs).
+    /// Minimum clearance over all pairs, m (None without pairs, or, in a swarm, when no pair
+    /// came within [`PAIR_RANGE_M`]).
     pub fn min_clearance_m(&self) -> Option<f64> {
         self.pairs
             .iter()
             .map(|p| p.min_distance_m - p.radius_sum_m)
+            .filter(|c| c.is_finite() || self.pairs.len() <= ALL_PAIRS_MAX)
             .reduce(f64::min)
     }
 }

@@ -9,6 +9,9 @@ use serde::{Deserialize, Serialize};
 use crate::metrics::{BodyTracking, PairSummary, RobotSummary, TrackerStats};
 use crate::model::Model;
 
+/// Pairs the terminal summary prints (the closest, when there are more: a swarm's).
+const TERMINAL_PAIRS: usize = 12;
+
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -92,7 +95,8 @@ pub struct Summary {
     pub min_clearance_m: Option<f64>,
     /// Per robot.
     pub robots: Vec<RobotSummary>,
-    /// Per pair.
+    /// Per pair: all of them, or in a swarm the near and the worst ones
+    /// ([`crate::metrics::Metrics::pair_summaries`]).
     pub pairs: Vec<PairSummary>,
     /// The vision tracker against ground truth (camera runs only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -235,11 +239,24 @@ impl Summary {
                 out_dir.join("frames").display()
             );
         }
-        for p in &s.pairs {
+        // A swarm's pairs: the closest few here, all of them in summary.json.
+        let mut shown: Vec<&PairSummary> = s.pairs.iter().collect();
+        if shown.len() > TERMINAL_PAIRS {
+            shown.sort_by(|a, b| a.min_clearance_m.total_cmp(&b.min_clearance_m));
+            shown.truncate(TERMINAL_PAIRS);
+        }
+        for p in &shown {
             let _ = writeln!(
                 out,
                 "  {:<12} {:<12} min distance {:.3} m at {:.1} s, clearance {:.3} m, contacts {}",
                 p.a, p.b, p.min_distance_m, p.t_min_s, p.min_clearance_m, p.contacts
+            );
+        }
+        if s.pairs.len() > shown.len() {
+            let _ = writeln!(
+                out,
+                "  ... {} more pairs in summary.json",
+                s.pairs.len() - shown.len()
             );
         }
         let _ = writeln!(out, "  outputs in {}", out_dir.display());
@@ -347,9 +364,11 @@ impl VariantsSummary {
                 c.variants
                     .iter()
                     .map(|v| {
+                        // A swarm lists its near pairs only: match them by their bodies.
                         v.summary
                             .pairs
-                            .get(k)
+                            .iter()
+                            .find(|q| q.a == p.a && q.b == p.b)
                             .map(|p| format!("{:.3}", p.min_distance_m))
                             .unwrap_or_default()
                     })

@@ -13,7 +13,8 @@ cd "$(dirname "$0")/.."
 mkdir -p "$scratch"
 strip='del(.. | .wall_time_s?, .real_time_factor?, .p50_us?, .p99_us?, .provenance?)'
 status=0
-for f in $(find scenarios -name '*.toml' | sort); do
+# The swarm family (scenarios/scale/) takes minutes per file: `shoal check scenarios/scale` covers it.
+for f in $(find scenarios -name '*.toml' -not -path 'scenarios/scale/*' | sort); do
     name=$(echo "${f%.toml}" | tr '/' '_')
     for side in old new; do
         bin=$old; [ "$side" = new ] && bin=$new

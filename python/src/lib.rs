@@ -82,6 +82,54 @@ const BUILTIN_SCENARIOS: &[(&str, &str)] = &[
         include_str!("../../scenarios/pool_formation.toml"),
     ),
     (
+        "scale/circle_10",
+        include_str!("../../scenarios/scale/circle_10.toml"),
+    ),
+    (
+        "scale/circle_100",
+        include_str!("../../scenarios/scale/circle_100.toml"),
+    ),
+    (
+        "scale/circle_30",
+        include_str!("../../scenarios/scale/circle_30.toml"),
+    ),
+    (
+        "scale/crossing_10",
+        include_str!("../../scenarios/scale/crossing_10.toml"),
+    ),
+    (
+        "scale/crossing_100",
+        include_str!("../../scenarios/scale/crossing_100.toml"),
+    ),
+    (
+        "scale/crossing_30",
+        include_str!("../../scenarios/scale/crossing_30.toml"),
+    ),
+    (
+        "scale/formations_10",
+        include_str!("../../scenarios/scale/formations_10.toml"),
+    ),
+    (
+        "scale/formations_100",
+        include_str!("../../scenarios/scale/formations_100.toml"),
+    ),
+    (
+        "scale/formations_30",
+        include_str!("../../scenarios/scale/formations_30.toml"),
+    ),
+    (
+        "scale/gap_10",
+        include_str!("../../scenarios/scale/gap_10.toml"),
+    ),
+    (
+        "scale/gap_100",
+        include_str!("../../scenarios/scale/gap_100.toml"),
+    ),
+    (
+        "scale/gap_30",
+        include_str!("../../scenarios/scale/gap_30.toml"),
+    ),
+    (
         "single_line",
         include_str!("../../scenarios/single_line.toml"),
     ),

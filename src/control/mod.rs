@@ -113,6 +113,13 @@ pub trait Controller: DynClone + Send {
     fn last_qp(&self) -> Option<QpDump> {
         None
     }
+    /// True when this controller's steps may run on another thread at the same time as other
+    /// robots' (the built-in controllers: each step touches only its own state). The default is
+    /// false: a controller that calls back into a host (a Python interpreter) is stepped on the
+    /// simulation's own thread, robot after robot.
+    fn parallel_safe(&self) -> bool {
+        false
+    }
 }
 
 dyn_clone::clone_trait_object!(Controller);

@@ -473,7 +473,21 @@ impl Controller for MpcController {
                 .copied()
                 .unwrap_or_else(Vector3::zeros)
         };
-        let ref_p: Vec<Vector3<f64>> = (1..=np).map(|j| sample(&reference.position_m, j)).collect();
+        let lead_m = self.cfg.reference_lead_max_m;
+        let ref_p: Vec<Vector3<f64>> = (1..=np)
+            .map(|j| {
+                let r = sample(&reference.position_m, j);
+                // A reference that ran ahead of a held-up robot: no farther than lead_m.
+                let ahead = r - estimate.position_m;
+                let lead = vo::flatten(ahead, self.cfg.planar).norm();
+                if lead_m > 0.0 && lead > lead_m {
+                    let pulled = vo::flatten(ahead, self.cfg.planar) * (lead_m / lead);
+                    estimate.position_m + pulled + (ahead - vo::flatten(ahead, self.cfg.planar))
+                } else {
+                    r
+                }
+            })
+            .collect();
         let ref_v: Vec<Vector3<f64>> = (1..=np)
             .map(|j| sample(&reference.velocity_mps, j))
             .collect();
@@ -525,6 +539,13 @@ impl Controller for MpcController {
                     robots: self.cfg.vo_avoid_robots,
                     time_horizon_s: (self.cfg.vo_time_horizon_s > 0.0)
                         .then_some(self.cfg.vo_time_horizon_s),
+                    max_neighbours: self.cfg.vo_max_neighbours,
+                    reach: (self.cfg.vo_reach_s > 0.0).then(|| {
+                        (
+                            vo::flatten(estimate.velocity_mps, self.cfg.planar),
+                            self.cfg.vo_reach_s,
+                        )
+                    }),
                 },
             );
             let v_now = vo::flatten(estimate.velocity_mps, self.cfg.planar);
@@ -651,6 +672,10 @@ impl Controller for MpcController {
             solve_us,
             false,
         )
+    }
+
+    fn parallel_safe(&self) -> bool {
+        true
     }
 
     fn last_qp(&self) -> Option<QpDump> {

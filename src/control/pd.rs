@@ -38,6 +38,10 @@ impl Controller for PdController {
         0
     }
 
+    fn parallel_safe(&self) -> bool {
+        true
+    }
+
     fn step(&mut self, input: &ControlInput<'_>) -> ControlOutput {
         let (p_ref, v_ref) = match (
             input.reference.position_m.first(),

@@ -287,18 +287,45 @@ pub struct Selection {
     pub robots: bool,
     /// Truncate the cones at this time horizon, s (`None`: the paper's infinite cones).
     pub time_horizon_s: Option<f64>,
+    /// Keep only this many of the neighbours within the threshold, the nearest (0: all).
+    pub max_neighbours: usize,
+    /// Keep only the neighbours that can reach the robot soon: (the robot's velocity, m/s;
+    /// a time, s). A neighbour within the threshold is kept when its clearance is at most
+    /// `margin_m` + its closing speed × that time (`None`: every neighbour within the threshold).
+    pub reach: Option<(Vector3<f64>, f64)>,
 }
 
 /// The active VOs: every neighbour within `selection.threshold_m` of the robot, the distance
 /// measured as `selection.measure` says (by default the clearance: centre distance minus both
 /// avoidance radii), each with its cone of radius r = `robot_radius_m` + its radius + margin.
-/// In the plane z is ignored; other robots are skipped unless `selection.robots`.
+/// In the plane z is ignored; other robots are skipped unless `selection.robots`. With
+/// `selection.max_neighbours` = K > 0 only the K nearest of them (by that distance, ties by
+/// index) are kept, in index order: in a crowd the nearest cones are the ones a robot can hit
+/// within its horizon, and every further cone adds Np rows to its QP.
 pub fn active_vos(
     robot_position_m: &Vector3<f64>,
     robot_radius_m: f64,
     neighbours: &[BodyEstimate],
     selection: &Selection,
 ) -> Vec<ActiveVo> {
+    let mut near: Vec<(f64, ActiveVo)> =
+        within_threshold(robot_position_m, robot_radius_m, neighbours, selection);
+    let k = selection.max_neighbours;
+    if k > 0 && near.len() > k {
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.neighbour.cmp(&b.1.neighbour)));
+        near.truncate(k);
+        near.sort_by_key(|a| a.1.neighbour);
+    }
+    near.into_iter().map(|(_, a)| a).collect()
+}
+
+/// Every neighbour within the threshold with its distance (as measured), in index order.
+fn within_threshold(
+    robot_position_m: &Vector3<f64>,
+    robot_radius_m: f64,
+    neighbours: &[BodyEstimate],
+    selection: &Selection,
+) -> Vec<(f64, ActiveVo)> {
     let planar = selection.planar;
     neighbours
         .iter()
@@ -318,12 +345,24 @@ pub fn active_vos(
             if !ok || distance_m >= selection.threshold_m {
                 return None;
             }
+            if let Some((robot_velocity_mps, reach_s)) = selection.reach {
+                // Closing speed: how fast the centre distance shrinks at constant velocities.
+                let v_rel = flatten(nb.velocity_mps - robot_velocity_mps, planar);
+                let closing_mps = (-v_rel.dot(&rel) / rel.norm().max(1e-12)).max(0.0);
+                let clearance_m = rel.norm() - robot_radius_m - nb.avoidance_radius_m;
+                if clearance_m > selection.margin_m + closing_mps * reach_s {
+                    return None;
+                }
+            }
             let r = robot_radius_m + nb.avoidance_radius_m + selection.margin_m;
-            Some(ActiveVo {
-                neighbour: i,
-                geometry: truncated_geometry(&rel, r, selection.time_horizon_s),
-                velocity_mps: flatten(nb.velocity_mps, planar),
-            })
+            Some((
+                distance_m,
+                ActiveVo {
+                    neighbour: i,
+                    geometry: truncated_geometry(&rel, r, selection.time_horizon_s),
+                    velocity_mps: flatten(nb.velocity_mps, planar),
+                },
+            ))
         })
         .collect()
 }
@@ -433,6 +472,20 @@ pub fn to_row(
 mod tests {
     use super::*;
 
+    /// The default selection: robots too, clearance under 1.2 m, in the plane.
+    fn clearance_selection() -> Selection {
+        Selection {
+            threshold_m: 1.2,
+            measure: VoThresholdMeasure::Clearance,
+            margin_m: 0.05,
+            planar: true,
+            robots: true,
+            time_horizon_s: None,
+            max_neighbours: 0,
+            reach: None,
+        }
+    }
+
     #[test]
     fn head_on_goes_starboard() {
         let g = geometry(&Vector3::new(1.0, 0.0, 0.0), 0.5);
@@ -497,6 +550,8 @@ mod tests {
             planar: true,
             robots: true,
             time_horizon_s: None,
+            max_neighbours: 0,
+            reach: None,
         };
         let act = active_vos(&Vector3::zeros(), 0.3, &list, &sel);
         assert_eq!(
@@ -509,6 +564,56 @@ mod tests {
     }
 
     #[test]
+    fn max_neighbours_keeps_the_nearest_in_index_order() {
+        let nb = |x: f64| BodyEstimate {
+            position_m: Vector3::new(x, 0.0, 0.0),
+            velocity_mps: Vector3::zeros(),
+            avoidance_radius_m: 0.1,
+            is_robot: true,
+        };
+        let list = [nb(1.1), nb(0.6), nb(-0.7), nb(0.9), nb(-0.6)];
+        let mut sel = Selection {
+            threshold_m: 2.0,
+            measure: VoThresholdMeasure::Centre,
+            margin_m: 0.05,
+            planar: true,
+            robots: true,
+            time_horizon_s: None,
+            max_neighbours: 3,
+            reach: None,
+        };
+        let ids = |sel: &Selection| {
+            active_vos(&Vector3::zeros(), 0.3, &list, sel)
+                .iter()
+                .map(|a| a.neighbour)
+                .collect::<Vec<_>>()
+        };
+        // 0.6 (index 1) and 0.6 (index 4) tie: both kept, then 0.7 (index 2).
+        assert_eq!(ids(&sel), vec![1, 2, 4]);
+        sel.max_neighbours = 0;
+        assert_eq!(ids(&sel), vec![0, 1, 2, 3, 4]);
+    }
+
+    #[test]
+    fn reach_drops_the_neighbours_that_cannot_close_in_time() {
+        let nb = |x: f64, vx: f64| BodyEstimate {
+            position_m: Vector3::new(x, 0.0, 0.0),
+            velocity_mps: Vector3::new(vx, 0.0, 0.0),
+            avoidance_radius_m: 0.3,
+            is_robot: true,
+        };
+        // Clearances 0.4 m: keeping pace, closing at 0.1 m/s, closing at 0.3 m/s.
+        let list = [nb(1.0, 0.1), nb(1.0, 0.0), nb(-1.0, 0.4)];
+        let sel = Selection {
+            reach: Some((Vector3::new(0.1, 0.0, 0.0), 2.0)),
+            ..clearance_selection()
+        };
+        let act = active_vos(&Vector3::zeros(), 0.3, &list, &sel);
+        // 0.05 + 0.1 × 2 = 0.25 < 0.4: dropped; 0.05 + 0.3 × 2 = 0.65 ≥ 0.4: kept.
+        assert_eq!(act.iter().map(|a| a.neighbour).collect::<Vec<_>>(), vec![2]);
+    }
+
+    #[test]
     fn member_avoidance_can_be_switched_off() {
         let nb = |x: f64, is_robot: bool| BodyEstimate {
             position_m: Vector3::new(x, 0.0, 0.0),
@@ -517,14 +622,7 @@ mod tests {
             is_robot,
         };
         let list = [nb(1.0, true), nb(-1.0, false)];
-        let mut sel = Selection {
-            threshold_m: 1.2,
-            measure: VoThresholdMeasure::Clearance,
-            margin_m: 0.05,
-            planar: true,
-            robots: true,
-            time_horizon_s: None,
-        };
+        let mut sel = clearance_selection();
         assert_eq!(active_vos(&Vector3::zeros(), 0.3, &list, &sel).len(), 2);
         sel.robots = false;
         let act = active_vos(&Vector3::zeros(), 0.3, &list, &sel);

@@ -22,8 +22,8 @@ pub const MAX_PHYSICS_STEPS_PER_CONTROL: f64 = 1e4;
 pub const MIN_PHYSICS_DT_S: f64 = 1e-6;
 /// Largest physics step, s.
 pub const MAX_PHYSICS_DT_S: f64 = 1.0;
-/// Most robots in a scenario (every pair is checked at every physics step: 256 robots are
-/// 32 640 pairs).
+/// Most robots in a scenario (the metrics keep an accumulator per pair: 256 robots are 32 640
+/// pairs; a world that large measures only its near pairs, `world::PAIR_RANGE_M`).
 pub const MAX_ROBOTS: usize = 256;
 /// Most obstacles in a scenario.
 pub const MAX_OBSTACLES: usize = 256;

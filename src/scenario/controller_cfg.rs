@@ -128,6 +128,11 @@ pub struct ControllerConfig {
 
     /// MPC: prediction horizon Np, steps (20).
     pub np: usize,
+    /// MPC family: farthest a reference sample the QP tracks may lead the robot's estimated
+    /// position, m (0, the default: no limit). A robot held up in a crowd then sees its
+    /// reference at most this far ahead, so its tracking cost stays bounded and cannot outbid
+    /// the VO rows' slack penalty (see "Swarms" in the README).
+    pub reference_lead_max_m: f64,
     /// MPC: control horizon Nc ≤ Np, steps (5); inputs are held after Nc.
     pub nc: usize,
     /// MPC: base position-tracking weight Q per world axis, 1/m² (10, 10, 10) (eq 14).
@@ -209,6 +214,13 @@ pub struct ControllerConfig {
     /// the VO rows may demand, dimensionless in (0, 1] (0.8); keeps the rows reachable so that the
     /// one slack ε is not spent on the first steps (see `control::mpc`).
     pub vo_escape_authority: f64,
+    /// MOAC / RS: most neighbours whose VO rows one QP gets: of those within `vo_threshold_m`,
+    /// the nearest by the threshold's measure (ties by index), count (0, the default: all).
+    pub vo_max_neighbours: usize,
+    /// MOAC / RS: of the neighbours within `vo_threshold_m`, keep only those that can reach the
+    /// robot within this time at their present closing speed (clearance ≤ `vo_margin_m` +
+    /// closing speed × this), s (0, the default: all of them).
+    pub vo_reach_s: f64,
     /// RS-AMPC: radius of the ball around the current velocity the escape velocity is drawn from, m/s (0.2).
     pub rs_sample_radius_mps: f64,
     /// RS-AMPC: draws before falling back to the nearest-boundary escape, count (64).
@@ -241,6 +253,7 @@ impl Default for ControllerConfig {
             yaw_kd_nmsprad: 0.1,
             feedforward: true,
             np: 20,
+            reference_lead_max_m: 0.0,
             nc: 5,
             q_base_pm2: [10.0, 10.0, 10.0],
             q_velocity_s2pm2: [15.0, 15.0, 15.0],
@@ -273,6 +286,8 @@ impl Default for ControllerConfig {
             vo_time_horizon_s: 10.0,
             vo_inside_escape_mps: 0.05,
             vo_escape_authority: 0.8,
+            vo_max_neighbours: 0,
+            vo_reach_s: 0.0,
             rs_sample_radius_mps: 0.2,
             rs_max_draws: 64,
             rs_seed_stream: 0x5253_4d50_4300,
@@ -326,6 +341,8 @@ impl ControllerConfig {
             ("yaw_kp_nmprad", self.yaw_kp_nmprad),
             ("yaw_kd_nmsprad", self.yaw_kd_nmsprad),
             ("k_ada_pm", self.k_ada_pm),
+            ("reference_lead_max_m", self.reference_lead_max_m),
+            ("vo_reach_s", self.vo_reach_s),
             ("vo_margin_m", self.vo_margin_m),
             ("vo_time_horizon_s", self.vo_time_horizon_s),
             ("vo_inside_escape_mps", self.vo_inside_escape_mps),

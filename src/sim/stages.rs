@@ -19,6 +19,7 @@ use std::sync::Arc;
 
 use image::RgbImage;
 use nalgebra::Vector3;
+use rayon::prelude::*;
 
 use super::data::{Data, Driver, FrameRecord, Observation, StepRecord};
 use super::SimError;
@@ -74,6 +75,35 @@ pub(super) fn observation(
     }
 }
 
+/// Robots from which the control stage steps controllers on rayon's threads: below this a
+/// step's controllers cost less than handing them out.
+const PARALLEL_CONTROL_MIN_ROBOTS: usize = 4;
+
+/// Each driver's output for its observation, in robot order. The controllers' steps are
+/// independent (each reads only its own observation and state), so when every controller says
+/// [`crate::control::Controller::parallel_safe`] they run on rayon's threads; the outputs, and
+/// everything computed from them, are the same bytes as in a sequential loop.
+fn control_outputs(drivers: &mut [Driver], observations: &[Observation]) -> Vec<ControlOutput> {
+    let step = |(driver, obs): (&mut Driver, &Observation)| match driver {
+        Driver::Controller(c) => sanitize(c.step(&obs.input())),
+        Driver::Command(command) => ControlOutput::from_command(*command),
+    };
+    let parallel = drivers.len() >= PARALLEL_CONTROL_MIN_ROBOTS
+        && drivers.iter().all(|d| match d {
+            Driver::Controller(c) => c.parallel_safe(),
+            Driver::Command(_) => true,
+        });
+    if parallel {
+        drivers
+            .par_iter_mut()
+            .zip(observations.par_iter())
+            .map(step)
+            .collect()
+    } else {
+        drivers.iter_mut().zip(observations).map(step).collect()
+    }
+}
+
 /// One control period: every stage, in order.
 pub(super) fn control_step(
     model: &Model,
@@ -86,15 +116,14 @@ pub(super) fn control_step(
     let obstacles = d.world.obstacle_states();
 
     // control: (estimates, reference horizons) => commands
+    let observations: Vec<Observation> = (0..robots.len())
+        .map(|i| observation(model, references, d, i, d.drivers[i].horizon()))
+        .collect();
+    let outputs = control_outputs(&mut d.drivers, &observations);
     let mut statuses = Vec::with_capacity(robots.len());
     let mut references_m = Vec::with_capacity(robots.len());
-    for i in 0..robots.len() {
-        let obs = observation(model, references, d, i, d.drivers[i].horizon());
+    for (i, (obs, out)) in observations.iter().zip(outputs).enumerate() {
         references_m.push(obs.reference.position_m[0]);
-        let out = match &mut d.drivers[i] {
-            Driver::Controller(c) => sanitize(c.step(&obs.input())),
-            Driver::Command(command) => ControlOutput::from_command(*command),
-        };
         if let ControlStatus::Error(message) = &out.status {
             return Err(SimError::Controller {
                 robot: model.robots()[i].id.clone(),

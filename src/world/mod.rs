@@ -24,7 +24,9 @@
 //! - Contacts: rapier resolves them (friction [`FRICTION`], no restitution). After every step each
 //!   robot–robot, robot–obstacle and robot–wall pair is measured with parry on the colliders'
 //!   actual shapes and poses ([`PairSample`]); a pair also counts as touching when rapier's
-//!   solver applied a contact impulse to it in that step.
+//!   solver applied a contact impulse to it in that step. A world of more than
+//!   [`ALL_PAIRS_MAX`] pairs (a swarm) measures only the pairs parry's BVH finds within
+//!   [`PAIR_RANGE_M`] of each other, not all n² of them.
 //!
 //! # Choice of the physics step
 //! Stopping distance of a coasting default robot (m + m_a = 10 kg, b = 2 N s/m, c = 18 N s²/m²)
@@ -52,6 +54,8 @@ mod obstacles;
 pub use obstacles::ObstaclePath;
 
 use nalgebra::Vector3;
+use rapier3d::parry::bounding_volume::{Aabb, BoundingVolume};
+use rapier3d::parry::partitioning::{Bvh, BvhBuildStrategy};
 use rapier3d::parry::query;
 use rapier3d::parry::shape::Shape;
 use rapier3d::prelude::{
@@ -72,6 +76,16 @@ pub const WALL_TOP_M: f64 = 0.5;
 pub const FRICTION: f64 = 0.1;
 /// Surface distance under which a pair counts as touching, m.
 pub const TOUCH_TOLERANCE_M: f64 = 1e-6;
+/// Most robot–robot plus robot–obstacle pairs a world measures all of at every physics step
+/// (every scenario of a few bodies); a larger world measures only its near pairs
+/// ([`PAIR_RANGE_M`]).
+pub const ALL_PAIRS_MAX: usize = 64;
+/// Range of the near pairs, m: a world with more than [`ALL_PAIRS_MAX`] pairs measures, at every
+/// physics step, the pairs whose bounding boxes (collider and avoidance ball, each grown by half
+/// this) overlap, found with parry's BVH. That includes every pair whose surface distance or
+/// clearance (centre distance minus both avoidance radii) is within this range, so contacts,
+/// near misses and every clearance up to it are measured exactly, at O(n log n) per step.
+pub const PAIR_RANGE_M: f64 = 1.0;
 /// Names of the pool's walls, by the wall index used in [`PairSample::b`] for
 /// [`PairKind::RobotWall`].
 pub const WALL_NAMES: [&str; 5] = ["floor", "west", "east", "south", "north"];
@@ -120,6 +134,17 @@ pub enum PairKind {
     RobotWall,
 }
 
+impl PairKind {
+    /// Position of the kind in the order of [`World::pair_samples`].
+    fn rank(self) -> u8 {
+        match self {
+            Self::RobotRobot => 0,
+            Self::RobotObstacle => 1,
+            Self::RobotWall => 2,
+        }
+    }
+}
+
 /// One pair measured with parry after a physics step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairSample {
@@ -146,6 +171,8 @@ pub struct PairSample {
 struct RobotBody {
     body: RigidBodyHandle,
     collider: ColliderHandle,
+    /// Avoidance radius, m (the near-pair boxes cover it).
+    avoidance_radius_m: f64,
     hydro: Hydro,
     /// (m + m_a,xy)/(m + m_a,z): scale of the applied z force.
     z_force_scale: f64,
@@ -155,8 +182,13 @@ struct RobotBody {
 struct ObstacleBody {
     body: RigidBodyHandle,
     collider: ColliderHandle,
+    /// Avoidance radius, m.
+    avoidance_radius_m: f64,
     path: ObstaclePath,
 }
+
+/// Indices (a, b) of a pair of bodies.
+type BodyPair = (usize, usize);
 
 #[derive(Debug, Clone, Copy)]
 struct Wall {
@@ -276,6 +308,7 @@ impl World {
             robots.push(RobotBody {
                 body,
                 collider,
+                avoidance_radius_m: r.plant.avoidance_radius_m,
                 hydro,
                 z_force_scale: m_xy / hydro.effective_mass_kg[2],
             });
@@ -302,6 +335,7 @@ impl World {
             obstacles.push(ObstacleBody {
                 body,
                 collider,
+                avoidance_radius_m: o.avoidance_radius_m,
                 path,
             });
         }
@@ -469,30 +503,93 @@ impl World {
     /// The pair samples of the last step (or of the initial poses before any step).
     ///
     /// Order: robot–robot pairs (a < b, lexicographic), then robot–obstacle pairs (robot-major),
-    /// then robot–wall pairs (robot-major, walls in [`WALL_NAMES`] order).
+    /// then robot–wall pairs (robot-major, walls in [`WALL_NAMES`] order). A world of more than
+    /// [`ALL_PAIRS_MAX`] pairs has only its near robot–robot and robot–obstacle pairs here
+    /// ([`PAIR_RANGE_M`]); every robot–wall pair is always measured.
     pub fn pair_samples(&self) -> &[PairSample] {
         &self.samples
     }
 
-    /// Index in [`Self::pair_samples`] of robots `a` and `b` (any order, a ≠ b).
+    /// Index in [`Self::pair_samples`] of robots `a` and `b` (any order, a ≠ b); `None` when
+    /// the pair was not measured (out of range, or beyond [`PAIR_RANGE_M`] in a large world).
     pub fn robot_pair_index(&self, a: usize, b: usize) -> Option<usize> {
-        let n = self.robots.len();
-        let (i, j) = (a.min(b), a.max(b));
-        (i != j && j < n).then(|| i * n - i * (i + 1) / 2 + (j - i - 1))
+        (a != b).then(|| self.sample_index(PairKind::RobotRobot, a.min(b), a.max(b)))?
     }
 
-    /// Index in [`Self::pair_samples`] of robot `a` and obstacle `b`.
+    /// Index in [`Self::pair_samples`] of robot `a` and obstacle `b` (`None`: not measured).
     pub fn robot_obstacle_index(&self, a: usize, b: usize) -> Option<usize> {
-        let n = self.robots.len();
-        let m = self.obstacles.len();
-        (a < n && b < m).then(|| n * (n.saturating_sub(1)) / 2 + a * m + b)
+        self.sample_index(PairKind::RobotObstacle, a, b)
     }
 
-    /// Index in [`Self::pair_samples`] of robot `a` and wall `w`.
+    /// Index in [`Self::pair_samples`] of robot `a` and wall `w` (`None`: no such wall).
     pub fn robot_wall_index(&self, a: usize, w: usize) -> Option<usize> {
-        let n = self.robots.len();
-        let (m, k) = (self.obstacles.len(), self.walls.len());
-        (a < n && w < k).then(|| n * (n.saturating_sub(1)) / 2 + n * m + a * k + w)
+        self.sample_index(PairKind::RobotWall, a, w)
+    }
+
+    /// The samples are sorted by (kind, a, b): a binary search finds a pair.
+    fn sample_index(&self, kind: PairKind, a: usize, b: usize) -> Option<usize> {
+        let key = (kind.rank(), a, b);
+        self.samples
+            .binary_search_by(|s| (s.kind.rank(), s.a, s.b).cmp(&key))
+            .ok()
+    }
+
+    /// True when this world measures only its near pairs ([`PAIR_RANGE_M`]).
+    pub fn measures_near_pairs_only(&self) -> bool {
+        let (n, m) = (self.robots.len(), self.obstacles.len());
+        n * n.saturating_sub(1) / 2 + n * m > ALL_PAIRS_MAX
+    }
+
+    /// The robot–robot (a < b) and robot–obstacle pairs to measure this step, each list sorted:
+    /// all of them in a small world, else those whose near-pair boxes overlap (parry's BVH).
+    fn pairs_to_measure(&self) -> (Vec<BodyPair>, Vec<BodyPair>) {
+        let (n, m) = (self.robots.len(), self.obstacles.len());
+        if !self.measures_near_pairs_only() {
+            let rr = (0..n)
+                .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                .collect();
+            let ro = (0..n).flat_map(|i| (0..m).map(move |j| (i, j))).collect();
+            return (rr, ro);
+        }
+        let cols = &self.phys.colliders;
+        let grown = |c: ColliderHandle, avoidance_radius_m: f64| {
+            cols.get(c).map_or(Aabb::new_invalid(), |k| {
+                let ball = Aabb::from_half_extents(
+                    k.translation(),
+                    GVec::splat(avoidance_radius_m as f32),
+                );
+                k.compute_aabb()
+                    .merged(&ball)
+                    .loosened(0.5 * PAIR_RANGE_M as f32)
+            })
+        };
+        let robot_boxes: Vec<Aabb> = self
+            .robots
+            .iter()
+            .map(|r| grown(r.collider, r.avoidance_radius_m))
+            .collect();
+        let obstacle_boxes: Vec<Aabb> = self
+            .obstacles
+            .iter()
+            .map(|o| grown(o.collider, o.avoidance_radius_m))
+            .collect();
+        let robot_tree = Bvh::from_leaves(BvhBuildStrategy::Binned, &robot_boxes);
+        let obstacle_tree = Bvh::from_leaves(BvhBuildStrategy::Binned, &obstacle_boxes);
+        let mut rr = Vec::new();
+        let mut ro = Vec::new();
+        for (i, b) in robot_boxes.iter().enumerate() {
+            rr.extend(
+                robot_tree
+                    .intersect_aabb(b)
+                    .map(|j| j as usize)
+                    .filter(|j| *j > i)
+                    .map(|j| (i, j)),
+            );
+            ro.extend(obstacle_tree.intersect_aabb(b).map(|j| (i, j as usize)));
+        }
+        rr.sort_unstable();
+        ro.sort_unstable();
+        (rr, ro)
     }
 
     /// One physics step from `t0_s` to `t1_s` (the run's clock; `t1_s − t0_s` is the physics
@@ -592,30 +689,27 @@ impl World {
                 .unwrap_or(0.0)
         };
         let mut samples = std::mem::take(&mut self.samples);
-        for i in 0..n {
-            for j in i + 1..n {
-                let (ci, cj) = (self.robots[i].collider, self.robots[j].collider);
-                let d = (centre(ci) - centre(cj)).norm();
-                let approx = d - radius(ci) - radius(cj);
-                push(i, j, PairKind::RobotRobot, ci, cj, d, approx, &mut samples);
-            }
+        let (robot_pairs, obstacle_pairs) = self.pairs_to_measure();
+        for (i, j) in robot_pairs {
+            let (ci, cj) = (self.robots[i].collider, self.robots[j].collider);
+            let d = (centre(ci) - centre(cj)).norm();
+            let approx = d - radius(ci) - radius(cj);
+            push(i, j, PairKind::RobotRobot, ci, cj, d, approx, &mut samples);
         }
-        for i in 0..n {
-            for (j, o) in self.obstacles.iter().enumerate() {
-                let ci = self.robots[i].collider;
-                let d = (centre(ci) - centre(o.collider)).norm();
-                let approx = d - radius(ci) - radius(o.collider);
-                push(
-                    i,
-                    j,
-                    PairKind::RobotObstacle,
-                    ci,
-                    o.collider,
-                    d,
-                    approx,
-                    &mut samples,
-                );
-            }
+        for (i, j) in obstacle_pairs {
+            let (ci, cj) = (self.robots[i].collider, self.obstacles[j].collider);
+            let d = (centre(ci) - centre(cj)).norm();
+            let approx = d - radius(ci) - radius(cj);
+            push(
+                i,
+                j,
+                PairKind::RobotObstacle,
+                ci,
+                cj,
+                d,
+                approx,
+                &mut samples,
+            );
         }
         for i in 0..n {
             for (w, wall) in self.walls.iter().enumerate() {

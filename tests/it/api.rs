@@ -25,17 +25,7 @@ fn the_custom_controller_example_removes_the_current_offset() {
     custom_controller::run().unwrap_or_else(|e| panic!("{e}"));
 }
 
-/// A summary without its wall-clock fields, as JSON.
-fn deterministic(s: &Summary) -> serde_json::Value {
-    let mut s = s.clone();
-    s.wall_time_s = 0.0;
-    s.real_time_factor = 0.0;
-    for r in &mut s.robots {
-        r.qp.p50_us = None;
-        r.qp.p99_us = None;
-    }
-    serde_json::to_value(&s).unwrap()
-}
+use crate::deterministic_summary as deterministic;
 
 /// Every body's state after every step, and the final summary.
 fn run_to_end(sim: &mut Simulation) -> (Vec<String>, serde_json::Value) {

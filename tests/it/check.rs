@@ -396,6 +396,19 @@ fn results_are_identical_with_one_and_two_jobs() {
     assert!(seen[0].2 == seen[1].2, "repro folders differ");
 }
 
+/// The shipped scenarios but the swarm family (`scenarios/scale/`, minutes per file: its
+/// 10-robot files are tested in `swarm.rs`, the whole family is a README command).
+fn shipped_scenarios_but_the_swarms() -> Vec<std::path::PathBuf> {
+    let mut paths: Vec<std::path::PathBuf> = std::fs::read_dir(repo("scenarios"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().is_some_and(|n| n != "scale"))
+        .filter(|p| p.is_dir() || p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    paths.sort();
+    paths
+}
+
 #[test]
 fn every_shipped_scenario_meets_its_limits() {
     let dir = tempfile::tempdir().unwrap();
@@ -411,13 +424,13 @@ fn every_shipped_scenario_meets_its_limits() {
             "--junit",
             junit.to_str().unwrap(),
         ],
-        &[repo("scenarios")],
+        &shipped_scenarios_but_the_swarms(),
         &dir.path().join("repro"),
     );
     let table = text(&out.stdout);
     assert_eq!(out.status.code(), Some(0), "{table}{}", text(&out.stderr));
     // Every file carries limits beyond the default collision check.
-    let files = check::scenario_files(&[repo("scenarios")]).unwrap();
+    let files = check::scenario_files(&shipped_scenarios_but_the_swarms()).unwrap();
     assert_eq!(files.len(), 10);
     for f in &files {
         let m = shoal::Model::load(f, &[]).unwrap();

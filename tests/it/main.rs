@@ -17,6 +17,18 @@ pub fn shoal() -> Command {
     }
 }
 
+/// A summary without its wall-clock fields (which differ between any two runs), as JSON.
+pub fn deterministic_summary(s: &shoal::Summary) -> serde_json::Value {
+    let mut s = s.clone();
+    s.wall_time_s = 0.0;
+    s.real_time_factor = 0.0;
+    for r in &mut s.robots {
+        r.qp.p50_us = None;
+        r.qp.p99_us = None;
+    }
+    serde_json::to_value(&s).unwrap()
+}
+
 /// Runs `cmd` and asserts that it succeeded (its stderr in the message); returns its output.
 pub fn run_ok(cmd: &mut Command) -> Output {
     let out = cmd
@@ -47,4 +59,5 @@ mod report;
 mod scenario;
 mod sensing;
 mod slurm;
+mod swarm;
 mod sweep;

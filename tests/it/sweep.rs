@@ -390,16 +390,7 @@ fn a_case_run_in_memory_has_the_summary_of_its_run_folder() {
         model,
     };
     let dir = tempfile::tempdir().unwrap();
-    let strip = |s: &shoal::Summary| {
-        let mut s = s.clone();
-        s.wall_time_s = 0.0;
-        s.real_time_factor = 0.0;
-        for r in &mut s.robots {
-            r.qp.p50_us = None;
-            r.qp.p99_us = None;
-        }
-        s
-    };
+    let strip = crate::deterministic_summary;
     let memory = shoal::check::run_case(&case, None, None);
     let folder = shoal::check::run_case(&case, Some(dir.path()), None);
     assert!(dir.path().join("summary.json").is_file());
