@@ -3,17 +3,13 @@
 //! --shard` splits a check into disjoint parts.
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
 use shoal::sweep::report::{read_csv, SweepReport};
 use shoal::sweep::{read_cases, CaseLine};
 
-use crate::{run_ok, shoal};
-
-pub(crate) fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use crate::{repo, run_ok, shoal};
 
 /// A small sweep: Fig 10 (two variants) cut to 4 s with noisy sensing, 2 grid values × 3 seeds
 /// × 2 variants = 12 cases.
@@ -399,4 +395,23 @@ fn a_case_run_in_memory_has_the_summary_of_its_run_folder() {
         strip(folder.summary.as_ref().unwrap())
     );
     assert_eq!(memory.assertions, folder.assertions);
+}
+
+#[test]
+fn regression_a_second_sweep_into_a_folder_in_use_is_refused() {
+    // The sweep folder used to take no lock: two sweeps (or a sweep and `--resume`) could
+    // append to the same cases.jsonl at once.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    std::fs::create_dir(&out).unwrap();
+    let held = shoal::output::RunFolder::open(&out, false).unwrap();
+    let r = sweep(&small_sweep_args(), &["--no-plots"], &out);
+    assert!(!r.status.success());
+    let err = text(&r.stderr);
+    assert!(err.contains("in use by process"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.join("cases.jsonl").exists());
+    drop(held);
+    let r = sweep(&small_sweep_args(), &["--no-plots"], &out);
+    assert!(r.status.success(), "{}", text(&r.stderr));
 }
