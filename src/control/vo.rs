@@ -544,14 +544,8 @@ mod tests {
         };
         let list = [nb(1.0), nb(1.3), nb(0.5)];
         let mut sel = Selection {
-            threshold_m: 1.2,
             measure: VoThresholdMeasure::Centre,
-            margin_m: 0.05,
-            planar: true,
-            robots: true,
-            time_horizon_s: None,
-            max_neighbours: 0,
-            reach: None,
+            ..clearance_selection()
         };
         let act = active_vos(&Vector3::zeros(), 0.3, &list, &sel);
         assert_eq!(
@@ -575,12 +569,8 @@ mod tests {
         let mut sel = Selection {
             threshold_m: 2.0,
             measure: VoThresholdMeasure::Centre,
-            margin_m: 0.05,
-            planar: true,
-            robots: true,
-            time_horizon_s: None,
             max_neighbours: 3,
-            reach: None,
+            ..clearance_selection()
         };
         let ids = |sel: &Selection| {
             active_vos(&Vector3::zeros(), 0.3, &list, sel)
