@@ -157,7 +157,11 @@ def formations(n):
     b = [(y, x) for (x, y) in grid(half, cols, 1.0, (-dist, 0.0))]
     travel = 2 * dist + 2.0
     body = [robot(p, (p[0] + travel, p[1])) for p in a] + [robot(p, (p[0], p[1] + travel)) for p in b]
-    obs = wandering(n // 5, (0.0, 0.0), 3.0, 3.0)
+    # At N = 100 the balls wander a 10 m box (tracks 0.5 m apart, clear of both formations'
+    # starts): across a 6 m box (0.3 m apart) they were a sweeping wall that pushed robots the
+    # crowd held in place (formations_100 had 55 contacts).
+    half_box = max(3.0, n / 20)
+    obs = wandering(n // 5, (0.0, 0.0), half_box, half_box)
     dur = travel / SPEED + 30.0
     return header(f"formations_{n}", f"Two grid formations of {half} robots crossing at right angles, and {n // 5} slow obstacles", dur, n), body, obs
 
