@@ -1,5 +1,7 @@
 //! One robot's MPC step (model build + QP assembly + clarabel solve), Np = 20, 2-D, with 0
-//! and 3 active VO constraints, condensed vs sparse, solver kept vs rebuilt.
+//! and 3 active VO constraints, condensed vs sparse, solver kept vs rebuilt, and the three
+//! cones' rows on every step or, past the control horizon, on every 2nd / 4th / 20th
+//! (`vo_row_stride`).
 //!
 //! `cargo bench --bench mpc` prints a p50/p99 table of per-step latency over a replayed
 //! closed-loop run first, then criterion's own estimates. `-- --quick` shortens criterion.
@@ -102,7 +104,13 @@ fn record(n_vo: usize, steps: usize) -> Vec<Frame> {
     frames
 }
 
-fn controller(form: QpForm, reuse: bool, n_vo: usize, nc: usize) -> MpcController {
+fn controller(
+    form: QpForm,
+    reuse: bool,
+    n_vo: usize,
+    nc: usize,
+    vo_row_stride: usize,
+) -> MpcController {
     let kind = if n_vo == 0 {
         ControllerKind::Mpc
     } else {
@@ -113,6 +121,7 @@ fn controller(form: QpForm, reuse: bool, n_vo: usize, nc: usize) -> MpcControlle
         qp_form: form,
         solver_reuse: reuse,
         nc,
+        vo_row_stride,
         ..ControllerConfig::default()
     };
     let variant = if n_vo == 0 {
@@ -147,43 +156,64 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 fn percentiles(frames: &[Vec<Frame>]) {
     println!("per-step latency over replayed runs (model build + QP + solve), µs");
     println!(
-        "{:<3} {:<10} {:<6} {:>4} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9}",
-        "Nc", "form", "reuse", "VO", "p50", "p90", "p99", "max", "rows", "iters", "solver"
+        "{:<3} {:<10} {:<6} {:>4} {:>6} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9}",
+        "Nc",
+        "form",
+        "reuse",
+        "VO",
+        "stride",
+        "p50",
+        "p90",
+        "p99",
+        "max",
+        "rows",
+        "iters",
+        "solver"
     );
     for nc in [5usize, 10] {
         for (n_vo, run) in [(0usize, &frames[0]), (3usize, &frames[1])] {
             println!(
                 "    (Nc {nc}, {n_vo} VO: `auto` picks {:?})",
-                QpForm::Auto.resolve(2, 20, nc, n_vo)
+                QpForm::Auto.resolve(2, nc, n_vo * 20)
             );
+            // (form, solver kept, vo_row_stride): the cones' rows also thinned, solver kept.
+            let mut cases = Vec::new();
             for form in [QpForm::Condensed, QpForm::Sparse] {
-                for reuse in [true, false] {
-                    let mut ctl = controller(form, reuse, n_vo, nc);
-                    // Warm-up pass, then three timed passes.
+                cases.extend([(form, true, 1), (form, false, 1)]);
+            }
+            if n_vo > 0 {
+                for k in [2usize, 4, 20] {
+                    cases.extend([(QpForm::Condensed, true, k), (QpForm::Sparse, true, k)]);
+                }
+            }
+            for (form, reuse, stride) in cases {
+                let mut ctl = controller(form, reuse, n_vo, nc, stride);
+                // Warm-up pass, then three timed passes.
+                for f in run.iter() {
+                    black_box(step(&mut ctl, f));
+                }
+                let mut t = Vec::with_capacity(run.len() * 3);
+                let mut iters = 0u64;
+                let mut solver_us = 0.0;
+                for _ in 0..3 {
                     for f in run.iter() {
-                        black_box(step(&mut ctl, f));
+                        let s = Instant::now();
+                        let out = black_box(step_out(&mut ctl, f));
+                        t.push(s.elapsed().as_secs_f64() * 1e6);
+                        solver_us += out.solve_us.unwrap_or(0.0);
+                        iters += ctl.last_step().map_or(0, |i| i.iterations as u64);
                     }
-                    let mut t = Vec::with_capacity(run.len() * 3);
-                    let mut iters = 0u64;
-                    let mut solver_us = 0.0;
-                    for _ in 0..3 {
-                        for f in run.iter() {
-                            let s = Instant::now();
-                            let out = black_box(step_out(&mut ctl, f));
-                            t.push(s.elapsed().as_secs_f64() * 1e6);
-                            solver_us += out.solve_us.unwrap_or(0.0);
-                            iters += ctl.last_step().map_or(0, |i| i.iterations as u64);
-                        }
-                    }
-                    t.sort_by(f64::total_cmp);
-                    let stats = ctl.stats();
-                    let rows = ctl.last_qp().map_or(0, |d| d.b.len());
-                    println!(
-                    "{:<3} {:<10} {:<6} {:>4} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>6.1} {:>9.1}",
+                }
+                t.sort_by(f64::total_cmp);
+                let stats = ctl.stats();
+                let rows = ctl.last_qp().map_or(0, |d| d.b.len());
+                println!(
+                    "{:<3} {:<10} {:<6} {:>4} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>6.1} {:>9.1}",
                     nc,
                     format!("{form:?}"),
                     reuse,
                     n_vo,
+                    stride,
                     percentile(&t, 0.5),
                     percentile(&t, 0.9),
                     percentile(&t, 0.99),
@@ -192,8 +222,7 @@ fn percentiles(frames: &[Vec<Frame>]) {
                     iters as f64 / t.len() as f64,
                     solver_us / t.len() as f64
                 );
-                    assert_eq!(stats.fallbacks, 0, "{form:?} {n_vo}: fallbacks {stats:?}");
-                }
+                assert_eq!(stats.fallbacks, 0, "{form:?} {n_vo}: fallbacks {stats:?}");
             }
         }
     }
@@ -209,11 +238,23 @@ fn main() {
     let mut c = Criterion::default().configure_from_args();
     for (n_vo, run) in [(0usize, &frames[0]), (3usize, &frames[1])] {
         let mut g = c.benchmark_group(format!("mpc_step_np20_nc5_2d_vo{n_vo}"));
+        let strides: &[usize] = if n_vo > 0 { &[1, 4, 20] } else { &[1] };
         for form in [QpForm::Condensed, QpForm::Sparse] {
-            for reuse in [true, false] {
-                let mut ctl = controller(form, reuse, n_vo, 5);
+            for (reuse, stride) in [(true, 1), (false, 1)]
+                .into_iter()
+                .chain(strides[1..].iter().map(|&k| (true, k)))
+            {
+                let mut ctl = controller(form, reuse, n_vo, 5, stride);
                 let mut i = 0usize;
-                let name = format!("{form:?}{}", if reuse { "" } else { "-rebuild" });
+                let name = format!(
+                    "{form:?}{}{}",
+                    if reuse { "" } else { "-rebuild" },
+                    if stride > 1 {
+                        format!("-stride{stride}")
+                    } else {
+                        String::new()
+                    }
+                );
                 g.bench_function(name, |b| {
                     b.iter(|| {
                         let f = &run[i % run.len()];

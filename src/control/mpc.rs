@@ -559,6 +559,7 @@ impl Controller for MpcController {
                         &self.bounds,
                         self.cfg.vo_escape_authority,
                         self.cfg.vo_form,
+                        self.cfg.vo_row_stride,
                     )
                 })
                 .collect();

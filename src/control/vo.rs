@@ -35,7 +35,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::model::Prediction;
-use super::qp::{QpBounds, VoRow};
+use super::qp::{vo_steps, QpBounds, VoRow};
 use super::BodyEstimate;
 pub use crate::scenario::{VoForm, VoThresholdMeasure};
 
@@ -411,18 +411,21 @@ pub fn draw_escape(
     None
 }
 
-/// The QP row of `plane` over the horizon in `form`.
+/// The QP row of `plane` over the horizon in `form`, posed on the steps [`vo_steps`] picks
+/// for `stride` (every step for 1).
 ///
 /// `absolute`: β_j = min(bound, n·v_free,j + authority · (max reachable n·v_j − n·v_free,j)),
 /// never below the free response's own n·v_free,j when that already satisfies the bound
 /// (eq 30–32 with reachable demands, see the module doc). `incremental` (eq 28–32): row 1 is
-/// n·v_{k+1} ≥ max(bound, n·v_k) with the same cap, rows j ≥ 2 are n·(v_{k+j} − v_{k+j−1}) ≥ 0.
+/// n·v_{k+1} ≥ max(bound, n·v_k) with the same cap, each later row n·(v_{k+j} − v_{k+j'}) ≥ 0
+/// (j' the posed step before j).
 pub fn to_row(
     plane: &HalfPlane,
     prediction: &Prediction,
     bounds: &QpBounds,
     authority: f64,
     form: VoForm,
+    stride: usize,
 ) -> VoRow {
     let np = prediction.np();
     let mut free = vec![0.0; np];
@@ -465,6 +468,7 @@ pub fn to_row(
         normal: plane.normal,
         bound_mps,
         incremental,
+        steps: vo_steps(np, prediction.nc(), stride),
     }
 }
 

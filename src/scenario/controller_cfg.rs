@@ -8,7 +8,7 @@ use super::FieldIssue;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum QpForm {
-    /// Condensed while its dense part is small, dims·Nc·(n_vo·Np + Nc) ≤ 700 entries, else
+    /// Condensed while its dense part is small, dims·Nc·(VO rows + Nc) ≤ 700 entries, else
     /// sparse: the faster of the two on either side in `benches/mpc.rs` (the default).
     #[default]
     Auto,
@@ -221,6 +221,12 @@ pub struct ControllerConfig {
     /// robot within this time at their present closing speed (clearance ≤ `vo_margin_m` +
     /// closing speed × this), s (0, the default: all of them).
     pub vo_reach_s: f64,
+    /// MOAC / RS: past the control horizon, pose each VO half-plane on every
+    /// `vo_row_stride`-th predicted step only: every step up to v_{k+Nc}, then
+    /// v_{k+Nc+stride}, v_{k+Nc+2·stride}, … and always v_{k+Np} (see `control::qp::vo_steps`),
+    /// count (1, the default: every step, Np rows per cone). Each row costs the QP's
+    /// factorisation; with Np 20 and Nc 5, 4 poses 9 of the 20 steps.
+    pub vo_row_stride: usize,
     /// RS-AMPC: radius of the ball around the current velocity the escape velocity is drawn from, m/s (0.2).
     pub rs_sample_radius_mps: f64,
     /// RS-AMPC: draws before falling back to the nearest-boundary escape, count (64).
@@ -288,6 +294,7 @@ impl Default for ControllerConfig {
             vo_escape_authority: 0.8,
             vo_max_neighbours: 0,
             vo_reach_s: 0.0,
+            vo_row_stride: 1,
             rs_sample_radius_mps: 0.2,
             rs_max_draws: 64,
             rs_seed_stream: 0x5253_4d50_4300,
@@ -392,6 +399,15 @@ impl ControllerConfig {
         if self.np == 0 || self.np > 500 {
             push("np", format!("expected 1 ≤ np ≤ 500, got {}", self.np));
         }
+        if self.vo_row_stride == 0 || self.vo_row_stride > self.np {
+            push(
+                "vo_row_stride",
+                format!(
+                    "expected 1 ≤ vo_row_stride ≤ np = {}, got {}",
+                    self.np, self.vo_row_stride
+                ),
+            );
+        }
         if self.nc == 0 || self.nc > self.np {
             push(
                 "nc",
@@ -485,6 +501,7 @@ mod tests {
             tau_min_n: [2.0, -1.0, -1.0],
             model_mass_kg: [6.5, 0.0, 6.5],
             vo_escape_authority: 1.5,
+            vo_row_stride: 0,
             ..ControllerConfig::default()
         };
         let mut out = Vec::new();
@@ -495,10 +512,11 @@ mod tests {
             "controller.tau_max_n[0]",
             "controller.model_mass_kg",
             "controller.vo_escape_authority",
+            "controller.vo_row_stride",
         ] {
             assert!(paths.contains(&p), "{p} missing from {paths:?}");
         }
-        assert_eq!(out.len(), 4, "{out:?}");
+        assert_eq!(out.len(), 5, "{out:?}");
     }
 
     #[test]

@@ -29,13 +29,11 @@ impl<'a> CscBuilder<'a> {
     fn end_column(&mut self) {
         self.m.colptr.push(self.m.rowval.len());
     }
-    /// The slack column ε: −1 in each of the `n_vo × np` VO rows from `vo_row0` and in its own
+    /// The slack column ε: −1 in each of the `vo_rows` VO rows from `vo_row0` and in its own
     /// bound row `eps_row` (the same in both assemblies).
-    fn slack_column(&mut self, vo_row0: usize, n_vo: usize, np: usize, eps_row: usize) {
-        for h in 0..n_vo {
-            for j in 0..np {
-                self.push(vo_row0 + h * np + j, -1.0);
-            }
+    fn slack_column(&mut self, vo_row0: usize, vo_rows: usize, eps_row: usize) {
+        for r in 0..vo_rows {
+            self.push(vo_row0 + r, -1.0);
         }
         self.push(eps_row, -1.0);
         self.end_column();
@@ -50,7 +48,8 @@ impl QpProblem {
         self.np = pred.np();
         self.nc = pred.nc();
         self.n_vo = spec.vo_rows.len();
-        self.form = form.resolve(self.dims, self.np, self.nc, self.n_vo);
+        self.vo_rows = spec.vo_rows.iter().map(|r| r.steps.len()).sum();
+        self.form = form.resolve(self.dims, self.nc, self.vo_rows);
         self.last_force_n.clear();
         self.last_force_n
             .extend(pred.axes.iter().map(|ax| ax.initial.last_force_n));
@@ -77,7 +76,7 @@ impl QpProblem {
 
     fn assemble_condensed(&mut self, spec: &QpSpec<'_>) {
         let pred = spec.prediction;
-        let (dims, np, nc, n_vo) = (self.dims, self.np, self.nc, self.n_vo);
+        let (dims, np, nc, vo_rows) = (self.dims, self.np, self.nc, self.vo_rows);
         let w = spec.weights;
         let bd = spec.bounds;
         let nu = dims * nc;
@@ -86,7 +85,7 @@ impl QpProblem {
         let r2 = 2 * nu;
         let r3 = 3 * nu;
         let r4 = 4 * nu;
-        let r5 = r4 + n_vo * np;
+        let r5 = r4 + vo_rows;
         let m = r5 + 1;
 
         // P (upper) and q.
@@ -139,24 +138,28 @@ impl QpProblem {
                     for k in i..nc {
                         ab.push(r3 + a * nc + k, -1.0);
                     }
-                    for (h, row) in spec.vo_rows.iter().enumerate() {
-                        for j in i..np {
-                            // Incremental rows subtract the previous step's velocity (eq 28).
-                            let prev = if row.incremental && j > i {
-                                ax.theta_velocity[(j - 1, i)]
-                            } else {
-                                0.0
+                    let mut r = r4;
+                    for row in spec.vo_rows {
+                        for (s, &j) in row.steps.iter().enumerate() {
+                            if j < i {
+                                continue;
+                            }
+                            // Incremental rows subtract the previous posed step's velocity
+                            // (eq 28); Θ_v is zero above its diagonal.
+                            let prev = match s.checked_sub(1).map(|p| row.steps[p]) {
+                                Some(jp) if row.incremental && jp >= i => {
+                                    ax.theta_velocity[(jp, i)]
+                                }
+                                _ => 0.0,
                             };
-                            ab.push(
-                                r4 + h * np + j,
-                                -row.normal[a] * (ax.theta_velocity[(j, i)] - prev),
-                            );
+                            ab.push(r + s, -row.normal[a] * (ax.theta_velocity[(j, i)] - prev));
                         }
+                        r += row.steps.len();
                     }
                     ab.end_column();
                 }
             }
-            ab.slack_column(r4, n_vo, np, r5);
+            ab.slack_column(r4, vo_rows, r5);
         }
 
         // b.
@@ -171,23 +174,25 @@ impl QpProblem {
                 self.b[r3 + a * nc + i] = u - bd.tau_min_n[a];
             }
         }
-        for (h, row) in spec.vo_rows.iter().enumerate() {
-            for j in 0..np {
+        let mut r = r4;
+        for row in spec.vo_rows {
+            for (s, &j) in row.steps.iter().enumerate() {
+                let before = s.checked_sub(1).map(|p| row.steps[p]);
                 let nv: f64 = pred
                     .axes
                     .iter()
                     .enumerate()
                     .map(|(a, ax)| {
-                        let prev = if row.incremental && j > 0 {
-                            ax.free_velocity_mps[j - 1]
-                        } else {
-                            0.0
+                        let prev = match before {
+                            Some(jp) if row.incremental => ax.free_velocity_mps[jp],
+                            _ => 0.0,
                         };
                         row.normal[a] * (ax.free_velocity_mps[j] - prev)
                     })
                     .sum();
-                self.b[r4 + h * np + j] = nv - row.bound_mps.get(j).copied().unwrap_or(0.0);
+                self.b[r + s] = nv - row.bound_mps.get(j).copied().unwrap_or(0.0);
             }
+            r += row.steps.len();
         }
         self.b[r5] = 0.0;
 
@@ -197,7 +202,7 @@ impl QpProblem {
 
     fn assemble_sparse(&mut self, spec: &QpSpec<'_>) {
         let pred = spec.prediction;
-        let (dims, np, nc, n_vo) = (self.dims, self.np, self.nc, self.n_vo);
+        let (dims, np, nc, vo_rows) = (self.dims, self.np, self.nc, self.vo_rows);
         let w = spec.weights;
         let bd = spec.bounds;
         let nb = 2 * np + nc;
@@ -206,7 +211,7 @@ impl QpProblem {
         let e_rows = 2 * np * dims;
         let i0 = e_rows;
         let v0 = i0 + 4 * nc * dims;
-        let r_eps = v0 + n_vo * np;
+        let r_eps = v0 + vo_rows;
         let m = r_eps + 1;
         let pos_row = |a: usize, j: usize| a * 2 * np + (j - 1);
         let vel_row = |a: usize, j: usize| a * 2 * np + np + (j - 1);
@@ -266,12 +271,17 @@ impl QpProblem {
                     if j < np {
                         ab.push(vel_row(a, j + 1), -md.velocity_gain);
                     }
-                    for (h, row) in spec.vo_rows.iter().enumerate() {
-                        ab.push(v0 + h * np + (j - 1), -row.normal[a]);
-                        // v_j is the previous velocity of the incremental row j + 1 (eq 28).
-                        if row.incremental && j < np {
-                            ab.push(v0 + h * np + j, row.normal[a]);
+                    let mut r = v0;
+                    for row in spec.vo_rows {
+                        if let Ok(s) = row.steps.binary_search(&(j - 1)) {
+                            ab.push(r + s, -row.normal[a]);
+                            // v_j is the previous velocity of the next posed incremental row
+                            // (eq 28).
+                            if row.incremental && s + 1 < row.steps.len() {
+                                ab.push(r + s + 1, row.normal[a]);
+                            }
                         }
+                        r += row.steps.len();
                     }
                     ab.end_column();
                 }
@@ -297,7 +307,7 @@ impl QpProblem {
                     ab.end_column();
                 }
             }
-            ab.slack_column(v0, n_vo, np, r_eps);
+            ab.slack_column(v0, vo_rows, r_eps);
         }
 
         // b.
@@ -328,10 +338,12 @@ impl QpProblem {
                 self.b[ib + 3 * nc + i] = -bd.tau_min_n[a];
             }
         }
-        for (h, row) in spec.vo_rows.iter().enumerate() {
-            for j in 0..np {
-                self.b[v0 + h * np + j] = -row.bound_mps.get(j).copied().unwrap_or(0.0);
+        let mut r = v0;
+        for row in spec.vo_rows {
+            for (s, &j) in row.steps.iter().enumerate() {
+                self.b[r + s] = -row.bound_mps.get(j).copied().unwrap_or(0.0);
             }
+            r += row.steps.len();
         }
         self.b[r_eps] = 0.0;
 

@@ -96,8 +96,11 @@ pub struct QpDump {
     pub np: usize,
     /// Control horizon Nc.
     pub nc: usize,
-    /// VO half-planes (each Np rows, just before the last row ε ≥ 0).
+    /// VO half-planes (their rows lie just before the last row ε ≥ 0).
     pub n_vo: usize,
+    /// Their rows in all (n_vo · Np unless `controller.vo_row_stride` thins them).
+    #[serde(default)]
+    pub vo_rows: usize,
     /// τ_{k−1} per planned axis, N.
     pub last_force_n: Vec<f64>,
     /// Upper triangle of P.
@@ -173,6 +176,7 @@ impl QpSolver {
             np: qp.np,
             nc: qp.nc,
             n_vo: qp.n_vo,
+            vo_rows: qp.vo_rows,
             last_force_n: qp.last_force_n.clone(),
             p: CscDump::from(&qp.p),
             q: qp.q.clone(),

@@ -37,27 +37,57 @@ use super::model::Prediction;
 pub use crate::scenario::QpForm;
 
 impl QpForm {
-    /// The concrete form for a QP of `dims` axes, horizons `np`/`nc` and `n_vo` VO
-    /// half-planes (`Auto` resolved).
-    pub fn resolve(self, dims: usize, np: usize, nc: usize, n_vo: usize) -> QpForm {
+    /// The concrete form for a QP of `dims` axes, control horizon `nc` and `vo_rows` soft VO
+    /// rows in all (`Auto` resolved).
+    pub fn resolve(self, dims: usize, nc: usize, vo_rows: usize) -> QpForm {
         match self {
-            QpForm::Auto if dims * nc * (n_vo * np + nc) <= 700 => QpForm::Condensed,
+            QpForm::Auto if dims * nc * (vo_rows + nc) <= 700 => QpForm::Condensed,
             QpForm::Auto => QpForm::Sparse,
             f => f,
         }
     }
 }
 
-/// A soft velocity half-plane over the horizon: n·v_{k+j} ≥ bound_j − ε, j = 1..=Np (eq 30–32),
-/// or, `incremental`, n·(v_{k+j} − v_{k+j−1}) ≥ bound_j − ε for j ≥ 2 (eq 28).
+/// A soft velocity half-plane over the horizon: n·v_{k+j} ≥ bound_j − ε on each posed step j
+/// (eq 30–32; every step j = 1..=Np unless `steps` thins them, see [`vo_steps`]), or,
+/// `incremental`, n·(v_{k+j} − v_{k+j'}) ≥ bound_j − ε with j' the posed step before j (eq 28;
+/// j' = j − 1 when every step is posed).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VoRow {
     /// Unit normal n in the world frame (unplanned axes ignored).
     pub normal: Vector3<f64>,
     /// β_j for j = 1..=Np, m/s (absolute velocity: n·v_obs is already added).
     pub bound_mps: Vec<f64>,
-    /// Rows j ≥ 2 bound the change of n·v from the previous predicted step (row 1 is absolute).
+    /// Rows after the first bound the change of n·v from the previous posed step (the first
+    /// row is absolute).
     pub incremental: bool,
+    /// The horizon steps the half-plane is posed on, 0-based (index j − 1 of v_{k+j}),
+    /// increasing, within 0..Np: one QP row each.
+    pub steps: Vec<usize>,
+}
+
+/// The horizon steps (0-based, as [`VoRow::steps`]) a VO half-plane is posed on with row stride
+/// `stride` ≥ 1, prediction horizon `np` and control horizon `nc`: every step while the plan's
+/// force still moves, v_{k+1} … v_{k+Nc}, then every `stride`-th, v_{k+Nc+stride},
+/// v_{k+Nc+2·stride}, …, and always the last, v_{k+Np}; `stride` 1 poses every step.
+///
+/// Why those: the early rows are the ones the next commands answer to, and thinning them lets
+/// the plan put its escape off to a later posed step, replan after one step, and put it off
+/// again (in a 100-robot circle swap, rows on v_{k+1}, v_{k+5}, v_{k+9}, … gave 25× the
+/// contacts). After the control horizon the force is held, so each axis's predicted velocity
+/// relaxes monotonically to a steady state (eq 9's first-order model): a tail row between two
+/// posed steps is then nearly implied by them.
+pub fn vo_steps(np: usize, nc: usize, stride: usize) -> Vec<usize> {
+    let stride = stride.max(1);
+    let head = if np == 0 { 0 } else { nc.clamp(1, np) };
+    let mut steps: Vec<usize> = (0..head).collect();
+    if let Some(&last_head) = steps.last() {
+        steps.extend((last_head + stride..np).step_by(stride));
+    }
+    if np > 0 && steps.last() != Some(&(np - 1)) {
+        steps.push(np - 1);
+    }
+    steps
 }
 
 /// Cost weights of one QP, per world axis (only the planned axes are read).
@@ -116,8 +146,11 @@ pub struct QpProblem {
     pub np: usize,
     /// Control horizon.
     pub nc: usize,
-    /// Number of VO half-planes (each Np rows).
+    /// Number of VO half-planes.
     pub n_vo: usize,
+    /// Soft VO rows in all (Σ over the half-planes of their posed steps; n_vo · Np when every
+    /// step is posed).
+    pub vo_rows: usize,
     /// τ_{k−1} per planned axis, N (the sparse form needs it to recover Δτ_0).
     pub last_force_n: Vec<f64>,
     /// Upper triangle of P.
@@ -149,6 +182,7 @@ impl Default for QpProblem {
             np: 0,
             nc: 0,
             n_vo: 0,
+            vo_rows: 0,
             last_force_n: Vec::new(),
             p: CscMatrix::zeros((0, 0)),
             q: Vec::new(),
@@ -309,14 +343,42 @@ mod tests {
     }
 
     #[test]
+    fn vo_steps_keep_the_first_and_the_last() {
+        assert_eq!(vo_steps(20, 5, 1), (0..20).collect::<Vec<_>>());
+        assert_eq!(vo_steps(20, 5, 4), vec![0, 1, 2, 3, 4, 8, 12, 16, 19]);
+        assert_eq!(vo_steps(20, 5, 2).len(), 13);
+        assert_eq!(vo_steps(21, 5, 4), vec![0, 1, 2, 3, 4, 8, 12, 16, 20]);
+        assert_eq!(vo_steps(20, 5, 20), vec![0, 1, 2, 3, 4, 19]);
+        assert_eq!(vo_steps(12, 12, 3), (0..12).collect::<Vec<_>>());
+        assert_eq!(vo_steps(1, 1, 1), vec![0]);
+    }
+
+    #[test]
     fn both_forms_agree_and_respect_bounds() {
-        for (dims, np, nc) in [(2, 20, 10), (3, 12, 12), (2, 8, 3)] {
+        for (dims, np, nc, stride, incremental) in [
+            (2, 20, 10, 1, false),
+            (3, 12, 12, 1, false),
+            (2, 8, 3, 1, false),
+            (2, 20, 5, 4, false),
+            (2, 20, 5, 3, true),
+            (2, 20, 2, 6, false),
+            (3, 12, 4, 5, true),
+        ] {
             let (pred, rp, rv) = setup(dims, np, nc);
-            let vo = vec![VoRow {
-                normal: Vector3::new(0.6, -0.8, 0.0),
-                bound_mps: vec![0.03; np],
-                incremental: false,
-            }];
+            let vo = vec![
+                VoRow {
+                    normal: Vector3::new(0.6, -0.8, 0.0),
+                    bound_mps: vec![0.03; np],
+                    incremental,
+                    steps: vo_steps(np, nc, stride),
+                },
+                VoRow {
+                    normal: Vector3::new(-0.8, -0.6, 0.0),
+                    bound_mps: vec![-0.05; np],
+                    incremental,
+                    steps: vo_steps(np, nc, stride),
+                },
+            ];
             let w = weights();
             let b = bounds();
             let spec = QpSpec {
@@ -335,6 +397,7 @@ mod tests {
                 assert!(qp.p.check_format().is_ok());
                 assert!(qp.a.check_format().is_ok());
                 assert!(qp.p.is_triu());
+                assert_eq!(qp.vo_rows, 2 * vo_steps(np, nc, stride).len());
                 let mut solver = QpSolver::new(SolverOptions::default());
                 let sol = solver.solve(&qp).unwrap();
                 assert!(sol.is_usable(), "{form:?}: {:?}", sol.status);
@@ -346,6 +409,34 @@ mod tests {
                     for a in 0..dims {
                         assert!(d[a] >= b.dtau_min_n[a] - 1e-6 && d[a] <= b.dtau_max_n[a] + 1e-6);
                         assert!(tau[a] >= b.tau_min_n[a] - 1e-6 && tau[a] <= b.tau_max_n[a] + 1e-6);
+                    }
+                }
+                // Every posed row holds up to the slack, through the linear model.
+                let vel: Vec<Vec<f64>> = pred
+                    .axes
+                    .iter()
+                    .enumerate()
+                    .map(|(a, ax)| {
+                        let du: Vec<f64> = plan.dtau_n.iter().map(|d| d[a]).collect();
+                        ax.predict(&du).1
+                    })
+                    .collect();
+                let nv = |row: &VoRow, j: usize| -> f64 {
+                    (0..dims).map(|a| row.normal[a] * vel[a][j]).sum()
+                };
+                for row in &vo {
+                    for (s, &j) in row.steps.iter().enumerate() {
+                        let prev = match s.checked_sub(1) {
+                            Some(p) if incremental => nv(row, row.steps[p]),
+                            _ => 0.0,
+                        };
+                        let lhs = nv(row, j) - prev;
+                        assert!(
+                            lhs >= row.bound_mps[j] - plan.slack_mps - 1e-6,
+                            "{form:?} stride {stride} step {j}: {lhs} < {} − {}",
+                            row.bound_mps[j],
+                            plan.slack_mps
+                        );
                     }
                 }
                 plans.push(plan);
