@@ -201,8 +201,16 @@ fn an_interrupted_run_leaves_a_readable_partial_summary_and_trajectory() {
 
 #[test]
 fn a_dumped_qp_resolves_to_the_same_solution_from_its_json_alone() {
+    // Every step's VO row, and (vo_row_stride 4) every step up to Nc = 5, then 9, 13, 17, 20.
+    for (stride, rows_per_plane) in [("1", 20), ("4", 9)] {
+        resolve_a_dumped_qp(stride, rows_per_plane);
+    }
+}
+
+fn resolve_a_dumped_qp(stride: &str, rows_per_plane: u64) {
     use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
     let tmp = tempfile::tempdir().unwrap();
+    let stride_set = format!("controller.vo_row_stride={stride}");
     run_to(
         tmp.path(),
         "scenarios/paper/fig10_single_obstacle.toml",
@@ -211,6 +219,8 @@ fn a_dumped_qp_resolves_to_the_same_solution_from_its_json_alone() {
             "duration_s=7",
             "--set",
             "variants=[]",
+            "--set",
+            &stride_set,
             "--dump-qp",
             "robot-1:60",
         ],
@@ -219,11 +229,9 @@ fn a_dumped_qp_resolves_to_the_same_solution_from_its_json_alone() {
     let d: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(d["status"], "Solved");
     // At t = 6 s the obstacle is within the threshold: the QP carries VO rows.
-    assert!(
-        d["n_vo"].as_u64().unwrap() >= 1,
-        "expected VO rows: {}",
-        d["n_vo"]
-    );
+    let n_vo = d["n_vo"].as_u64().unwrap();
+    assert!(n_vo >= 1, "expected VO rows: {}", d["n_vo"]);
+    assert_eq!(d["vo_rows"].as_u64().unwrap(), n_vo * rows_per_plane);
     let (p, q, a, b, cones) = qp_problem(&d);
     let floats = |v: &serde_json::Value| -> Vec<f64> {
         v.as_array()
