@@ -17,7 +17,8 @@
 //! When d ≤ r the robot is already inside: the half-plane demands a relative speed
 //! `inside_escape_mps` straight away from the neighbour.
 //!
-//! The bound is demanded on every predicted velocity v_{k+j}, j = 1..=Np (eq 30–32), but never
+//! The bound is demanded on every predicted velocity v_{k+j}, j = 1..=Np (eq 30–32; with
+//! `controller.vo_row_stride` > 1 on the steps [`super::qp::vo_steps`] picks), but never
 //! more than a fraction of what the Δτ and τ bounds can reach by step j ([`to_row`]): with one
 //! slack ε for all rows (eq 13) an unreachable first row would otherwise set ε and loosen every
 //! later row by as much, and the constraint would stop pushing.
