@@ -75,8 +75,9 @@ pub struct VoRow {
 /// the plan put its escape off to a later posed step, replan after one step, and put it off
 /// again (in a 100-robot circle swap, rows on v_{k+1}, v_{k+5}, v_{k+9}, … gave 25× the
 /// contacts). After the control horizon the force is held, so each axis's predicted velocity
-/// relaxes monotonically to a steady state (eq 9's first-order model): a tail row between two
-/// posed steps is then nearly implied by them.
+/// relaxes monotonically to a steady state (eq 9's first-order model): for one cone a tail row
+/// between two posed steps is then nearly implied by them. Not in a crowd, where the slack is
+/// bought: with rows on v_{k+1}..v_{k+Nc} and v_{k+Np} only, the 100-robot crossing touched.
 pub fn vo_steps(np: usize, nc: usize, stride: usize) -> Vec<usize> {
     let stride = stride.max(1);
     let head = if np == 0 { 0 } else { nc.clamp(1, np) };
