@@ -13,9 +13,19 @@
 //!   the null space to centre it in the jets' box [max(0, base − bound), base + bound]: the command
 //!   is reproduced exactly whenever any thrust set in the box can produce it. Otherwise the
 //!   increments are scaled down uniformly (the wrench keeps its direction) and the step is
-//!   reported as saturated. Each jet then goes through the lag. The drive makes no z force.
+//!   reported as saturated. Each jet then goes through the lag.
 //!   Cant 0° gives no yaw authority and cant 45° no sway authority (all jets along ±x); the
 //!   pseudo-inverse then drops the missing component and reports saturation.
+//!   The vertical force comes from the legs tilting all four jets out of the horizontal plane
+//!   together by θ, |θ| ≤ `jet_tilt_max_deg` (the paper's legs "freely adjust the angle of the
+//!   water-jet stream", §2.2): jet k's thrust t_k then pushes t_k cos θ along its horizontal
+//!   direction and t_k sin θ up, so the drive makes (cos θ · B t, sin θ · Σ t). The allocation
+//!   solves for θ and t together (a short fixed point: θ from the thrusts' sum, the horizontal
+//!   wrench divided by cos θ); a vertical command beyond the tilt bound is cut and reported as
+//!   saturated. The tilt goes through the same lag as the thrusts. Uneven thrusts on tilted
+//!   jets would also roll and pitch the robot; the body's roll and pitch are locked (SPEC §2),
+//!   so that torque is not modelled. `jet_tilt_max_deg = 0` gives no vertical authority: the z
+//!   command is then ignored (not reported as saturation), as a planar drive would.
 //!
 //! The lag is discretised exactly for a command held over the step (zero-order hold):
 //! y ← y + (1 − e^(−dt/lag)) (u − y); `lag_s = 0` passes the command through.
@@ -37,6 +47,9 @@ pub struct Actuation {
     pub saturated: bool,
     /// `x_jets`: the four jets' thrusts after the lag, N (`None` for `direct`).
     pub jet_thrusts_n: Option<[f64; 4]>,
+    /// `x_jets`: the jets' common tilt out of the horizontal plane after the lag, rad
+    /// (`None` for `direct`).
+    pub jet_tilt_rad: Option<f64>,
 }
 
 /// The command box an actuation produces without saturating: a bound per world axis on the
@@ -50,7 +63,8 @@ pub struct Actuation {
 ///   the width of P's rows in u, so `r` is the jets' box width [max(0, base − bound), base +
 ///   bound] over the largest distance between two of those rows; a torque alone up to the
 ///   largest the jets make; no vertical force. A command that combines axes inside the box may
-///   still saturate (it is then scaled down along its direction).
+///   still saturate (it is then scaled down along its direction). Vertically, ± the jets' base
+///   thrusts' sum times the sine of `jet_tilt_max_deg` (0 with no tilt).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandLimits {
     /// Lower force bound per world axis, N.
@@ -96,9 +110,11 @@ impl CommandLimits {
                 };
                 let torque = actuator.alloc_pinv * Vector3::z();
                 let torque_spread = torque.max() - torque.min();
+                // A vertical command alone leaves every jet at its base thrust.
+                let vertical_n = 4.0 * cfg.base_thrust_n * actuator.tilt_max_sin();
                 Self {
-                    force_min_n: [-force_n, -force_n, 0.0],
-                    force_max_n: [force_n, force_n, 0.0],
+                    force_min_n: [-force_n, -force_n, -vertical_n],
+                    force_max_n: [force_n, force_n, vertical_n],
                     torque_max_nm: if reproduced(Vector3::z()) {
                         (hi - lo) / torque_spread
                     } else {
@@ -117,11 +133,16 @@ pub struct Actuator {
     /// `direct`: lagged world force and yaw torque.
     force_n: Vector3<f64>,
     torque_nm: f64,
-    /// `x_jets`: allocation matrix, its pseudo-inverse and lagged jet thrusts.
+    /// `x_jets`: allocation matrix, its pseudo-inverse, lagged jet thrusts and tilt.
     alloc: Matrix3x4<f64>,
     alloc_pinv: nalgebra::Matrix4x3<f64>,
     jets_n: Vector4<f64>,
+    tilt_rad: f64,
 }
+
+/// Iterations of the tilt allocation's fixed point (it converges to 1e-12 in 2–3 here: the
+/// thrusts' sum moves by a fraction of cos θ's tiny change).
+const TILT_ITERATIONS: usize = 6;
 
 /// Relative tolerance under which an allocated wrench counts as the commanded one.
 const ALLOC_TOL: f64 = 1e-9;
@@ -175,7 +196,18 @@ impl Actuator {
             alloc,
             alloc_pinv,
             jets_n: Vector4::repeat(cfg.base_thrust_n),
+            tilt_rad: 0.0,
         }
+    }
+
+    /// The sine of the largest tilt of the jets.
+    fn tilt_max_sin(&self) -> f64 {
+        self.cfg.jet_tilt_max_deg.to_radians().sin()
+    }
+
+    /// `x_jets`: the jets' common tilt now (after the lag), rad; `None` for `direct`.
+    pub fn jet_tilt_rad(&self) -> Option<f64> {
+        (self.cfg.kind == ActuationKind::XJets).then_some(self.tilt_rad)
     }
 
     /// `x_jets`: the four jets' thrusts now (after the lag), N; `None` for `direct`.
@@ -233,6 +265,33 @@ impl Actuator {
         (out, saturated)
     }
 
+    /// The jets' thrust targets and tilt (rad) for a body-frame horizontal wrench `(f_x, f_y,
+    /// τ_z)` and a vertical force `f_z`, and whether the command had to be cut.
+    pub fn allocate_tilted(&self, wrench_body: &Vector3<f64>, f_z: f64) -> ([f64; 4], f64, bool) {
+        let sin_max = self.tilt_max_sin();
+        let (mut thrusts, mut saturated) = self.allocate(wrench_body);
+        if sin_max <= 0.0 {
+            return (thrusts, 0.0, saturated);
+        }
+        let mut sin_tilt = 0.0;
+        let mut cut = false;
+        for _ in 0..TILT_ITERATIONS {
+            let sum: f64 = thrusts.iter().sum();
+            let wanted = if sum > 0.0 { f_z / sum } else { 0.0 };
+            let next = wanted.clamp(-sin_max, sin_max);
+            cut = next != wanted;
+            let converged = (next - sin_tilt).abs() < 1e-12;
+            sin_tilt = next;
+            // The horizontal wrench comes at cos θ of the thrusts: ask the jets for more.
+            let cos_tilt = (1.0 - sin_tilt * sin_tilt).sqrt();
+            (thrusts, saturated) = self.allocate(&(wrench_body / cos_tilt));
+            if converged {
+                break;
+            }
+        }
+        (thrusts, sin_tilt.asin(), saturated || cut)
+    }
+
     /// One physics step of `dt_s`: the wrench produced for `command` (world frame) at yaw `yaw_rad`.
     pub fn actuate(&mut self, command: &Command, yaw_rad: f64, dt_s: f64) -> Actuation {
         let alpha = lag_factor(self.cfg.lag_s, dt_s);
@@ -259,21 +318,26 @@ impl Actuator {
                     torque_z_nm: self.torque_nm,
                     saturated,
                     jet_thrusts_n: None,
+                    jet_tilt_rad: None,
                 }
             }
             ActuationKind::XJets => {
                 let body = rotate_z(&cmd_force, -yaw_rad);
-                let (target, saturated) = self.allocate(&Vector3::new(body.x, body.y, cmd_torque));
+                let (target, tilt_rad, saturated) =
+                    self.allocate_tilted(&Vector3::new(body.x, body.y, cmd_torque), cmd_force.z);
                 for (jet, t) in self.jets_n.iter_mut().zip(target) {
                     *jet += alpha * (t - *jet);
                 }
-                let wrench = self.alloc * self.jets_n;
-                let force_world = rotate_z(&Vector3::new(wrench.x, wrench.y, 0.0), yaw_rad);
+                self.tilt_rad += alpha * (tilt_rad - self.tilt_rad);
+                let wrench = self.alloc * self.jets_n * self.tilt_rad.cos();
+                let f_z = self.jets_n.sum() * self.tilt_rad.sin();
+                let force_world = rotate_z(&Vector3::new(wrench.x, wrench.y, f_z), yaw_rad);
                 Actuation {
                     force_world_n: force_world,
                     torque_z_nm: wrench.z,
                     saturated,
                     jet_thrusts_n: self.jet_thrusts_n(),
+                    jet_tilt_rad: self.jet_tilt_rad(),
                 }
             }
         }
@@ -302,7 +366,10 @@ mod tests {
         let limits = CommandLimits::of(&cfg);
         let r = limits.force_max_n[0];
         assert!(r > 0.1 && limits.force_min_n[0] == -r && limits.force_max_n[1] == r);
-        assert_eq!((limits.force_min_n[2], limits.force_max_n[2]), (0.0, 0.0));
+        // Vertically: every jet at base, tilted by the largest tilt.
+        let vertical = 4.0 * 1.7 * 10f64.to_radians().sin();
+        assert!((limits.force_max_n[2] - vertical).abs() < 1e-12);
+        assert_eq!(limits.force_min_n[2], -limits.force_max_n[2]);
         let a = Actuator::new(&cfg);
         let mut worst = (f64::INFINITY, 0.0);
         for i in 0..360 {
@@ -328,6 +395,75 @@ mod tests {
         // No sway authority at 45 deg, no yaw authority at 0 deg: those bounds are zero.
         assert_eq!(CommandLimits::of(&jets(45.0)).force_max_n[0], 0.0);
         assert_eq!(CommandLimits::of(&jets(0.0)).torque_max_nm, 0.0);
+    }
+
+    #[test]
+    fn tilted_jets_make_the_commanded_vertical_force_and_keep_the_horizontal_one() {
+        let mut a = Actuator::new(&jets(15.0));
+        let sum_n: f64 = 4.0 * 1.7;
+        // A vertical force alone: every jet stays at base and tilts by asin(f_z / Σ t).
+        let up = Command {
+            force_n: Vector3::new(0.0, 0.0, 0.5),
+            torque_z_nm: 0.0,
+        };
+        let out = a.actuate(&up, 0.7, 0.005);
+        assert!(!out.saturated);
+        assert!((out.force_world_n - up.force_n).norm() < 1e-12, "{out:?}");
+        assert!((out.jet_tilt_rad.unwrap() - (0.5 / sum_n).asin()).abs() < 1e-12);
+        for t in out.jet_thrusts_n.unwrap() {
+            assert!((t - 1.7).abs() < 1e-12);
+        }
+        // Horizontal, torque and vertical together: all three reproduced.
+        let both = Command {
+            force_n: Vector3::new(0.3, -0.2, -0.6),
+            torque_z_nm: 0.01,
+        };
+        let out = a.actuate(&both, -1.2, 0.005);
+        assert!(!out.saturated);
+        assert!((out.force_world_n - both.force_n).norm() < 1e-9, "{out:?}");
+        assert!((out.torque_z_nm - both.torque_z_nm).abs() < 1e-9);
+        // Beyond the tilt bound: cut to Σ t · sin(10°) and reported.
+        let deep = Command {
+            force_n: Vector3::new(0.0, 0.0, -2.0),
+            torque_z_nm: 0.0,
+        };
+        let out = a.actuate(&deep, 0.0, 0.005);
+        assert!(out.saturated);
+        assert!((out.force_world_n.z + sum_n * 10f64.to_radians().sin()).abs() < 1e-12);
+        // No tilt: no vertical force, and a planar drive's ignored z is no saturation.
+        let mut flat = Actuator::new(&ActuationConfig {
+            jet_tilt_max_deg: 0.0,
+            ..jets(15.0)
+        });
+        let out = flat.actuate(&up, 0.0, 0.005);
+        assert!(!out.saturated);
+        assert_eq!(out.force_world_n.z, 0.0);
+        assert_eq!(
+            CommandLimits::of(&ActuationConfig {
+                jet_tilt_max_deg: 0.0,
+                ..jets(15.0)
+            })
+            .force_max_n[2],
+            0.0
+        );
+    }
+
+    #[test]
+    fn the_tilt_lags_like_the_thrusts() {
+        let cfg = ActuationConfig {
+            lag_s: 0.1,
+            ..jets(15.0)
+        };
+        let mut a = Actuator::new(&cfg);
+        let up = Command {
+            force_n: Vector3::new(0.0, 0.0, 0.5),
+            torque_z_nm: 0.0,
+        };
+        let target = (0.5f64 / 6.8).asin();
+        let out = a.actuate(&up, 0.0, 0.01);
+        let expected = target * (1.0 - (-0.1f64).exp());
+        assert!((out.jet_tilt_rad.unwrap() - expected).abs() < 1e-12);
+        assert!((out.force_world_n.z - 6.8 * expected.sin()).abs() < 1e-12);
     }
 
     #[test]

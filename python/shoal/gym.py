@@ -14,10 +14,11 @@ Both are ``ShoalEnv``; its keyword arguments are those of ``gymnasium.make``.
 **Action** -- a ``Box`` of float32: for each controlled robot (in ``robots`` order) the
 world-frame force ``f_x, f_y, f_z`` (N) and yaw torque ``tau_z`` (N m) it commands, bounded by
 what its actuation produces without saturating (``Simulation.command_limits``: ``direct``
-its force and torque bounds; ``x_jets`` one horizontal bound on both axes, 0.69 N and
-0.062 N m for the main job's jets). Components its actuation cannot produce at all (the
-jets' vertical force) are left out: the main job's action is ``f_x, f_y, tau_z`` per robot,
-named in ``env.unwrapped.action_names``. It is applied for one control period (0.1 s in the
+its force and torque bounds; ``x_jets`` one horizontal bound on both axes, 0.69 N, the
+vertical force of the jets tilted by up to ``jet_tilt_max_deg``, 1.18 N, and 0.062 N m for the
+main job's jets). Components its actuation cannot produce at all (the vertical force of jets
+with ``jet_tilt_max_deg = 0``) are left out: the main job's action is ``f_x, f_y, f_z, tau_z``
+per robot, named in ``env.unwrapped.action_names``. It is applied for one control period (0.1 s in the
 main job). Actions outside the box are clipped to it; a non-finite one raises
 ``ValueError``. Robots not controlled keep the scenario's built-in controller.
 ``gymnasium.wrappers.RescaleAction(env, -1, 1)`` makes it [-1, 1].

@@ -45,17 +45,21 @@ def test_the_pool_formation_env_has_documented_spaces() -> None:
     u = env.unwrapped
     assert isinstance(u, shoal.gym.ShoalEnv)
     assert u.sim.robot_ids == ["robot-1", "robot-2"]
-    # The jets: f_x, f_y and tau_z per robot (no vertical force), +-0.69 N and +-0.062 N m.
+    # The jets: f_x, f_y (+-0.69 N), f_z (+-1.18 N: the jets tilted by up to 10 deg) and
+    # tau_z (+-0.062 N m) per robot.
     assert u.action_names == [
         "robot-1/force_x_n",
         "robot-1/force_y_n",
+        "robot-1/force_z_n",
         "robot-1/torque_z_nm",
         "robot-2/force_x_n",
         "robot-2/force_y_n",
+        "robot-2/force_z_n",
         "robot-2/torque_z_nm",
     ]
     assert isinstance(env.action_space, gym.spaces.Box) and env.action_space.dtype == np.float32
     np.testing.assert_allclose(env.action_space.high[:2], 0.6928, atol=1e-3)
+    np.testing.assert_allclose(env.action_space.high[2], 4 * 1.7 * np.sin(np.radians(10.0)), rtol=1e-6)
     np.testing.assert_array_equal(env.action_space.low, -env.action_space.high)
     per_robot = len(shoal.gym.OWN_FEATURES) + 2 * len(shoal.gym.NEIGHBOUR_FEATURES)
     assert env.observation_space.shape == (2 * per_robot,) and per_robot == 30
@@ -133,10 +137,10 @@ def test_reset_without_a_seed_follows_the_environments_generator() -> None:
 def test_the_episode_is_truncated_at_the_scenarios_end() -> None:
     env = gym.make("shoal/Scenario-v0", scenario=POOL, overrides={"sensing.mode": "truth", "duration_s": 1})
     env.reset(seed=0)
-    ends = [env.step(np.zeros(6, dtype=np.float32))[2:4] for _ in range(10)]
+    ends = [env.step(np.zeros(env.action_space.shape, dtype=np.float32))[2:4] for _ in range(10)]
     assert ends == [(False, False)] * 9 + [(False, True)]
     with pytest.raises(shoal.SimulationError, match="finished"):
-        env.step(np.zeros(6, dtype=np.float32))
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
 
 
 def test_a_contact_is_penalised_and_terminates() -> None:
@@ -146,7 +150,7 @@ def test_a_contact_is_penalised_and_terminates() -> None:
         overrides={"sensing.mode": "truth", "robots[1].start_m": [0.19, 1.3, -0.3]},
     )
     env.reset(seed=0)
-    push = np.array([0.0, -0.69, 0.0, 0.0, 0.69, 0.0], dtype=np.float32)  # robot-1 down, robot-2 up
+    push = np.array([0.0, -0.69, 0.0, 0.0, 0.0, 0.69, 0.0, 0.0], dtype=np.float32)  # robot-1 down, robot-2 up
     for step in range(100):
         _, reward, terminated, truncated, info = env.step(push)
         if terminated:
@@ -158,7 +162,7 @@ def test_a_contact_is_penalised_and_terminates() -> None:
 def test_the_reward_is_minus_tracking_error_and_effort() -> None:
     env = gym.make("shoal/PoolFormation-v0", effort_weight=0.5, contact_penalty=0.0)
     env.reset(seed=0)
-    action = np.array([0.1, 0.2, 0.01, 0.0, 0.0, 0.0], dtype=np.float32)
+    action = np.array([0.1, 0.2, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
     _, reward, _, _, info = env.step(action)
     effort = 0.5 * float(np.sum(action.astype(np.float64) ** 2))
     assert float(reward) == pytest.approx(-(info["tracking_error_m"].sum() + effort), rel=1e-9)
@@ -167,15 +171,15 @@ def test_the_reward_is_minus_tracking_error_and_effort() -> None:
 
 def test_actions_are_clipped_to_the_box_and_nan_is_refused() -> None:
     env = gym.make("shoal/PoolFormation-v0", robots=["robot-1"])
-    assert env.action_space.shape == (3,)
+    assert env.action_space.shape == (4,)
     env.reset(seed=0)
-    env.step(np.array([5.0, -5.0, 0.0], dtype=np.float32))
+    env.step(np.array([5.0, -5.0, 0.0, 0.0], dtype=np.float32))
     sim = env.unwrapped.sim  # type: ignore[attr-defined]
     np.testing.assert_allclose(sim.observation("robot-1")["last_force_n"][:2], [0.6928, -0.6928], atol=1e-3)
     # robot-2 keeps the built-in MOAC-AMPC: it asks for a 20-step horizon.
     assert sim.observation("robot-2")["reference"]["position_m"].shape == (21, 3)
     with pytest.raises(ValueError, match="not finite"):
-        env.step(np.array([np.nan, 0.0, 0.0], dtype=np.float32))
+        env.step(np.array([np.nan, 0.0, 0.0, 0.0], dtype=np.float32))
     with pytest.raises(ValueError, match="robots"):
         gym.make("shoal/PoolFormation-v0", robots=["robot-7"])
 

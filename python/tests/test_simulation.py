@@ -204,7 +204,8 @@ def test_command_limits_are_the_actuations() -> None:
     sim = shoal.Simulation(POOL, overrides=TRUTH)
     limits = sim.command_limits("robot-1")
     assert limits["force_max_n"][0] == pytest.approx(0.6928, abs=1e-3)
-    assert limits["force_max_n"][2] == 0.0 and limits["torque_max_nm"] > 0
+    # Vertically the jets tilt together by up to 10 deg: 4 x 1.7 N x sin(10 deg).
+    assert limits["force_max_n"][2] == pytest.approx(1.1808, abs=1e-3) and limits["torque_max_nm"] > 0
     direct = shoal.Simulation("scenarios/single_line.toml").command_limits("robot-1")
     assert direct["force_max_n"].tolist() == [1.5, 1.5, 1.5]
 

@@ -401,6 +401,10 @@ pub struct ActuationConfig {
     /// `x_jets`: angle of each jet's thrust away from the inward radial, deg (15; alternating
     /// sense, see `actuation`: 0° gives no yaw authority and 45° no sway authority).
     pub jet_cant_deg: f64,
+    /// `x_jets`: how far the legs may tilt all four jets out of the horizontal plane together,
+    /// deg (10; the vertical force is the jets' total thrust times the tilt's sine; 0 gives no
+    /// vertical authority).
+    pub jet_tilt_max_deg: f64,
 }
 
 impl Default for ActuationConfig {
@@ -415,6 +419,7 @@ impl Default for ActuationConfig {
             jet_bound_n: 0.4,
             jet_arm_m: 0.15,
             jet_cant_deg: 15.0,
+            jet_tilt_max_deg: 10.0,
         }
     }
 }

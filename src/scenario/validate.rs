@@ -340,6 +340,13 @@ fn check_robot(s: &Scenario, i: usize, robot: &RobotConfig, issues: &mut Vec<Fie
                     format!("must be within [0, 90] deg, found {cant}"),
                 ));
             }
+            let tilt = a.jet_tilt_max_deg;
+            if tilt.is_finite() && !(0.0..90.0).contains(&tilt) {
+                issues.push(FieldIssue::new(
+                    format!("{ap}.jet_tilt_max_deg"),
+                    format!("must be within [0, 90) deg, found {tilt}"),
+                ));
+            }
         }
     }
 

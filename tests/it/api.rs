@@ -253,9 +253,10 @@ fn drawing_a_frame_now_changes_nothing_in_the_run() {
 fn command_limits_bound_the_main_jobs_jets() {
     let model = pool(&[("sensing.mode", "truth")]);
     let limits = shoal::actuation::CommandLimits::of(&model.robots()[0].actuation);
-    // Four jets of 1.7 ± 0.4 N canted 15°: 0.69 N in every horizontal direction, none vertical.
+    // Four jets of 1.7 ± 0.4 N canted 15°: 0.69 N in every horizontal direction; tilted by up
+    // to 10° together, 4 × 1.7 N × sin 10° = 1.18 N vertically.
     assert!((limits.force_max_n[0] - 0.6928).abs() < 1e-3, "{limits:?}");
     assert_eq!(limits.force_min_n[1], -limits.force_max_n[1]);
-    assert_eq!(limits.force_max_n[2], 0.0);
+    assert!((limits.force_max_n[2] - 1.1808).abs() < 1e-4, "{limits:?}");
     assert!(limits.torque_max_nm > 0.0);
 }

@@ -307,12 +307,9 @@ fn x_jets_reproduce_an_achievable_command() {
     };
     let out = a.actuate(&cmd, 0.4, 0.005);
     assert!(!out.saturated);
-    assert!(
-        (out.force_world_n.xy() - cmd.force_n.xy()).norm() < 1e-12,
-        "{out:?}"
-    );
-    assert_eq!(out.force_world_n.z, 0.0, "the jets make no z force");
-    assert!((out.torque_z_nm - cmd.torque_z_nm).abs() < 1e-12);
+    // The vertical force too: the four jets tilt together (the fixed point converges to 1e-12).
+    assert!((out.force_world_n - cmd.force_n).norm() < 1e-9, "{out:?}");
+    assert!((out.torque_z_nm - cmd.torque_z_nm).abs() < 1e-9);
     for t in out.jet_thrusts_n.unwrap() {
         assert!(t >= cfg.base_thrust_n - cfg.jet_bound_n - 1e-12);
         assert!(t <= cfg.base_thrust_n + cfg.jet_bound_n + 1e-12);
