@@ -233,8 +233,17 @@ fn pair_d(s: &RunSummary, a: &str, b: &str) -> f64 {
     pair(s, a, b).map_or(f64::NAN, |p| p.min_distance_m)
 }
 
-/// The worst station-keeping error of a run's robots, m (NaN when no window opens).
+/// The worst station-keeping error of a run's robots while clear of moving obstacles, m (NaN
+/// when no window opens).
 fn worst_hold(s: &RunSummary) -> f64 {
+    s.robots
+        .iter()
+        .map(|r| r.hold_error_clear_m.unwrap_or(f64::NAN))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The worst station-keeping error of a run's robots over the whole window, dodges included, m.
+fn worst_hold_all(s: &RunSummary) -> f64 {
     s.robots
         .iter()
         .map(|r| r.hold_error_m.unwrap_or(f64::NAN))
@@ -778,19 +787,27 @@ fn main() -> Result<()> {
                 .map(|r| r.hold_path_m)
                 .fold(0.0, f64::max)
         });
+        let all = spread(&runs, &case, |o| worst_hold_all(&o.summary));
+        let dodged = runs.get(&case).map_or(0, |v| {
+            v.iter()
+                .filter(|o| o.summary.robots.iter().any(|r| r.hold_dodge_s > 0.0))
+                .count()
+        });
         let within = Spread(hold.0.iter().filter(|h| **h <= tol).copied().collect());
         t.row(
             label,
             &format!(
-                "station keeping: worst robot's largest distance to its end point from 5 s after the reference stops; its path after the stop (target ≤ {:.0} cm)",
+                "station keeping: worst robot's largest distance to its end point from 5 s after the reference stops, leaving out each dodge of a moving obstacle and the 5 s after it; its path after the stop (target ≤ {:.0} cm)",
                 100.0 * tol
             ),
             "the robots stop",
             &format!(
-                "{}, within target on {} of {} seeds; path {}",
+                "{}, within target on {} of {} seeds; dodges included {} (a dodge in the window on {} seeds); path {}",
                 hold.show(100.0, 1, " cm"),
                 within.0.len(),
                 hold.0.len(),
+                all.show(100.0, 1, " cm"),
+                dodged,
                 path.show(1.0, 3, " m")
             ),
             if within.0.len() == hold.0.len() {
@@ -803,7 +820,7 @@ fn main() -> Result<()> {
             } else if label.contains("camera") {
                 "the robots act on the camera loop's estimates, whose noise keeps them moving"
             } else {
-                "over the target on some seeds, by depth or a late dodge: the x_jets drive has no vertical force, so the pool's uniform random flow moves the robots' depth (up to 5.0 cm, seed 10), and Fig 17's robot-2 dodges the obstacle coming back after its bounce in the last seconds (seeds 7, 10, 13, 14, 15, 19); in the plane Fig 14's robot and Fig 17's robot-1 hold within 0.3 cm on every seed"
+                "over the target on some seeds (see Station keeping in the pool)"
             },
             &case,
         )?;
@@ -948,14 +965,21 @@ const WHERE_WE_DIFFER: &str = "
   the constraint holds it exactly, so minimum distances sit at radius sum + margin (see the
   ablation). The VO threshold is read as a *clearance* (centre distance minus both radii): Fig 11's
   1.2 m threshold is below its 1.2 m radius sum, which only that reading honours.
-- **Station keeping in the pool.** The x_jets drive makes no vertical force, and the pool's
-  Gauss–Markov flow is uniform with σ_z = 1 mm/s (τ 5 s), so both robots' depth drifts alike, by
-  0.4–5.0 cm over 40 s (Fig 17, seeds 0..19; 0.0 cm on seed 10 with σ_z = 0); the station-keeping
-  distances are 3-D and include it. In the plane Fig 14's robot and Fig 17's robot-1 hold within
-  0.3 cm on every seed. Robot-2's end point lies about 0.3 m beside the line of the obstacle's
-  track, inside the 0.5 m VO radius (r_rob 0.30 + r_obs 0.15 + margin), so when the obstacle comes
-  back after its bounce the VO, which predicts it at constant velocity, makes robot-2 dodge in the
-  run's last seconds (3.6–12.4 cm off at 39.9 s on seeds 7, 10, 13, 14, 15, 19).
+- **Station keeping in the pool.** Two causes kept the pool robots over 3 cm on some seeds,
+  measured before the fix. Depth: the X drive made no vertical force, and the pool's
+  Gauss–Markov flow is uniform with σ_z = 1 mm/s (τ 5 s), so both robots' depth drifted alike,
+  by 0.4–5.0 cm over 40 s (Fig 17, seeds 0..19; 0.0 cm on seed 10 with σ_z = 0). The paper's
+  legs “freely adjust the angle of the water-jet stream” (§2.2): the `x_jets` drive now tilts its
+  four jets together by up to `jet_tilt_max_deg` = 10° (± 1.18 N vertically), and the depth
+  hold acts (Fig 14 seed 10: 5.0 → 0.3 cm; with `jet_tilt_max_deg = 0` the old drift is back,
+  a regression test). Dodges: robot-2's end point lies about 0.3 m beside the line of the
+  obstacle's track, inside the 0.5 m VO radius (r_rob 0.30 + r_obs 0.15 + margin), so when the
+  obstacle comes back after its bounce the VO, which predicts it at constant velocity, makes
+  robot-2 dodge in the run's last seconds (3.6–12.4 cm off at 39.9 s on seeds 7, 10, 13, 14,
+  15, 19). That is avoidance, not station keeping: the rows measure the hold while the
+  controller is not dodging (`hold_error_clear_m`: the window leaves out every control step at
+  which the robot's reference velocity lies inside a moving obstacle's velocity obstacle, and
+  the 5 s after it) and give the distance with the dodges too (`hold_error_m`).
 - **Fig 11.** The paper gives only the offsets, radii and threshold; the centre path, depths and
   obstacle tracks are ours (the scenario file says which).
 - **Fig 12 / Table 2.** Obstacle speed 0.08 m/s instead of Table 2's \"(−0.80, 0.00)\" (SPEC §8): only

@@ -56,7 +56,7 @@ impl From<Vector3<f64>> for Axes {
 }
 
 /// How long after its reference stops a robot is given to settle before [`RobotSummary`]'s
-/// `hold_error_m` window opens, s.
+/// `hold_error_m` window opens, s; also how long after a dodge ends `hold_error_clear_m` waits.
 pub const HOLD_SETTLE_S: f64 = 5.0;
 
 /// Summary of one robot.
@@ -90,6 +90,15 @@ pub struct RobotSummary {
     /// Largest distance to the end point from [`HOLD_SETTLE_S`] after the reference stops to
     /// the end of the run, m (null when the run ends before that window opens).
     pub hold_error_m: Option<f64>,
+    /// Station keeping while clear of moving obstacles: `hold_error_m`'s largest distance
+    /// over the same window, leaving out each control step at which the controller was
+    /// dodging ([`crate::control::ControlOutput::avoiding`]) and the [`HOLD_SETTLE_S`] after
+    /// it, m (null when nothing of the window is left).
+    #[serde(default)]
+    pub hold_error_clear_m: Option<f64>,
+    /// Time of the hold window left out of `hold_error_clear_m` (dodging and returning), s.
+    #[serde(default)]
+    pub hold_dodge_s: f64,
     /// ∫|τ| dt of the applied force, N s.
     pub control_effort_ns: f64,
     /// Largest |component| of the applied force, N.
@@ -231,6 +240,12 @@ struct RobotAcc {
     settled_since_s: Option<f64>,
     final_error_m: f64,
     hold_error_m: Option<f64>,
+    hold_error_clear_m: Option<f64>,
+    hold_dodge_s: f64,
+    /// The last control step at which the controller was dodging, s.
+    last_avoiding_s: Option<f64>,
+    /// The last station-keeping sample, s.
+    last_hold_sample_s: Option<f64>,
     sum_sq_dtau_n2: f64,
     dtau_samples: u64,
     effort_ns: f64,
@@ -311,6 +326,10 @@ impl Metrics {
                 settled_since_s: None,
                 final_error_m: 0.0,
                 hold_error_m: None,
+                hold_error_clear_m: None,
+                hold_dodge_s: 0.0,
+                last_avoiding_s: None,
+                last_hold_sample_s: None,
                 sum_sq_dtau_n2: 0.0,
                 dtau_samples: 0,
                 effort_ns: 0.0,
@@ -488,7 +507,18 @@ impl Metrics {
             }
             // The station-keeping window (a tiny slack absorbs the control clock's rounding).
             if t_s + 1e-9 >= goal.end_s + HOLD_SETTLE_S {
-                r.hold_error_m = Some(r.hold_error_m.map_or(to_goal_m, |m| m.max(to_goal_m)));
+                let worst = |m: Option<f64>| Some(m.map_or(to_goal_m, |m: f64| m.max(to_goal_m)));
+                r.hold_error_m = worst(r.hold_error_m);
+                let dodging = r
+                    .last_avoiding_s
+                    .is_some_and(|a| t_s + 1e-9 < a + HOLD_SETTLE_S);
+                if dodging {
+                    // The time since the previous sample (the window's first sample adds none).
+                    r.hold_dodge_s += r.last_hold_sample_s.map_or(0.0, |p| t_s - p);
+                } else {
+                    r.hold_error_clear_m = worst(r.hold_error_clear_m);
+                }
+                r.last_hold_sample_s = Some(t_s);
             }
         }
     }
@@ -520,9 +550,12 @@ impl Metrics {
         }
     }
 
-    /// Robot `i`'s control step: its output (after sanitising) and the command it sent.
-    pub fn observe_control(&mut self, i: usize, output: &ControlOutput) {
+    /// Robot `i`'s control step at `t_s`: its output (after sanitising) and the command it sent.
+    pub fn observe_control(&mut self, i: usize, t_s: f64, output: &ControlOutput) {
         if let Some(r) = self.robots.get_mut(i) {
+            if output.avoiding {
+                r.last_avoiding_s = Some(t_s);
+            }
             if matches!(output.status, ControlStatus::Fallback(_)) {
                 r.fallbacks += 1;
             }
@@ -615,6 +648,8 @@ impl Metrics {
                     final_error_m: r.final_error_m,
                     hold_path_m: r.hold_path_m,
                     hold_error_m: r.hold_error_m,
+                    hold_error_clear_m: r.hold_error_clear_m,
+                    hold_dodge_s: r.hold_dodge_s,
                     control_effort_ns: r.effort_ns,
                     max_abs_tau_n: r.max_abs_tau_n,
                     saturated_steps: r.saturated_steps,
@@ -852,6 +887,58 @@ mod tests {
         // The hold window opens 5 s after the stop (15 s): 1 cm off from then on.
         assert!((r.hold_error_m.unwrap() - 0.01).abs() < 1e-9);
         assert!((r.final_error_m - (goal - Vector3::new(1.01, 0.0, -0.3)).norm()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn station_keeping_clear_of_obstacles_leaves_out_each_dodge_and_the_return_after_it() {
+        // A 1 m line stopping at 10 s, run 40 s: at its goal but for a dodge 8 cm aside that
+        // the controller reports from 24 s to 26 s, back at the goal at 28 s.
+        let model = Model::from_toml(
+            r#"
+            name = "t"
+            duration_s = 40.0
+            [pool]
+            kind = "open"
+            [[robots]]
+            start_m = [0.0, 0.0, -0.3]
+            reference = { kind = "line", end_m = [1.0, 0.0, -0.3], speed_mps = 0.1 }
+        "#,
+            "t.toml",
+            &[],
+        )
+        .unwrap();
+        let refs = Reference::for_model(&model);
+        let mut m = Metrics::new(&model, &refs);
+        let aside_m = |t: f64| match t {
+            t if (24.0..26.0).contains(&t) => 0.08 * (t - 23.9).min(1.0),
+            t if (26.0..28.0).contains(&t) => 0.08 * (28.0 - t) / 2.0,
+            t if t >= 28.0 => 0.004,
+            _ => 0.002,
+        };
+        for k in 0..400 {
+            let t = k as f64 * 0.1;
+            let out = ControlOutput {
+                avoiding: (24.0..26.0).contains(&t),
+                ..ControlOutput::from_command(crate::control::Command::default())
+            };
+            m.observe_control(0, t, &out);
+            let r = refs[0].sample(t).0;
+            let p = if t < 10.0 {
+                r
+            } else {
+                Vector3::new(1.0, aside_m(t), -0.3)
+            };
+            m.observe_tracking(0, t, &p, &r);
+        }
+        let r = &m.robot_summaries()[0];
+        // All of the window (from 15 s) counts in hold_error_m: the dodge's 8 cm.
+        assert!((r.hold_error_m.unwrap() - 0.08).abs() < 1e-9, "{r:?}");
+        // Left out: 24 s to 5 s after the last dodging step (25.9 s), so back in at 30.9 s.
+        assert!(
+            (r.hold_error_clear_m.unwrap() - 0.004).abs() < 1e-9,
+            "{r:?}"
+        );
+        assert!((r.hold_dodge_s - 6.9).abs() < 1e-6, "{}", r.hold_dodge_s);
     }
 
     #[test]

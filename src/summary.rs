@@ -343,6 +343,14 @@ impl VariantsSummary {
                 col(&|r| format!("{:.3}", r.hold_path_m)),
             ));
             rows.push((
+                format!("{id} hold err m"),
+                col(&|r| {
+                    r.hold_error_clear_m
+                        .map(|e| format!("{e:.3}"))
+                        .unwrap_or("-".into())
+                }),
+            ));
+            rows.push((
                 format!("{id} goal s"),
                 col(&|r| {
                     r.time_to_goal_s

@@ -83,6 +83,12 @@ pub struct ControlOutput {
     pub solve_us: Option<f64>,
     /// True when a QP was attempted and its answer could not be used (counted as a QP failure).
     pub qp_failed: bool,
+    /// True when the robot is dodging a moving obstacle: its reference velocity lies inside an
+    /// obstacle's velocity obstacle, so staying on the reference would bring the two within
+    /// their radii inside the horizon. Station keeping is not measured while it dodges
+    /// ([`crate::metrics::RobotSummary::hold_error_clear_m`]); a controller that never says so is
+    /// measured all the time.
+    pub avoiding: bool,
 }
 
 impl ControlOutput {
@@ -94,6 +100,7 @@ impl ControlOutput {
             slack_active: false,
             solve_us: None,
             qp_failed: false,
+            avoiding: false,
         }
     }
 }

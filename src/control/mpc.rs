@@ -323,6 +323,7 @@ impl MpcController {
             slack_active,
             solve_us,
             qp_failed,
+            avoiding: false,
         })
     }
 
@@ -516,7 +517,7 @@ impl Controller for MpcController {
         };
 
         // VO rows (eq 23–32).
-        let (active, vo_rows, escape) = if self.variant.avoids() {
+        let (active, vo_rows, escape, avoiding) = if self.variant.avoids() {
             let neighbours = if self.cfg.offset_free == OffsetFree::Observer {
                 self.neighbours.update(
                     input.neighbours,
@@ -548,6 +549,13 @@ impl Controller for MpcController {
                     }),
                 },
             );
+            // Dodging: staying on the reference velocity would enter an obstacle's cone.
+            let v_ref = vo::flatten(sample(&reference.velocity_mps, 0), self.cfg.planar);
+            let avoiding = active.iter().any(|a| {
+                neighbours.get(a.neighbour).is_some_and(|n| !n.is_robot)
+                    && a.geometry
+                        .is_violated_by(&(v_ref - a.velocity_mps), self.cfg.vo_inside_escape_mps)
+            });
             let v_now = vo::flatten(estimate.velocity_mps, self.cfg.planar);
             let (planes, escape) = self.half_planes(&v_now, &active);
             let rows: Vec<VoRow> = planes
@@ -562,9 +570,9 @@ impl Controller for MpcController {
                     )
                 })
                 .collect();
-            (active, rows, escape)
+            (active, rows, escape, avoiding)
         } else {
-            (Vec::new(), Vec::new(), None)
+            (Vec::new(), Vec::new(), None, false)
         };
 
         let spec = QpSpec {
@@ -616,7 +624,7 @@ impl Controller for MpcController {
         let Some(plan) = usable else {
             self.info = Some(info);
             let f = self.fallback_force(input, &last);
-            return self.finish(
+            let out = self.finish(
                 input,
                 f,
                 ControlStatus::Fallback(reason),
@@ -624,6 +632,7 @@ impl Controller for MpcController {
                 solve_us,
                 true,
             );
+            return ControlOutput { avoiding, ..out };
         };
 
         // τ plan; clamp away the solver's tolerance-sized bound violations.
@@ -664,14 +673,15 @@ impl Controller for MpcController {
         info.predicted_velocity_mps = vel;
         info.slack_mps = slack;
         self.info = Some(info);
-        self.finish(
+        let out = self.finish(
             input,
             command,
             ControlStatus::Ok,
             slack_active,
             solve_us,
             false,
-        )
+        );
+        ControlOutput { avoiding, ..out }
     }
 
     fn parallel_safe(&self) -> bool {

@@ -50,11 +50,8 @@ impl Controller for PdController {
             (Some(p), Some(v)) => (*p, *v),
             _ => {
                 return ControlOutput {
-                    command: Command::default(),
                     status: ControlStatus::Fallback("empty reference".to_string()),
-                    slack_active: false,
-                    solve_us: None,
-                    qp_failed: false,
+                    ..ControlOutput::from_command(Command::default())
                 }
             }
         };
@@ -71,15 +68,9 @@ impl Controller for PdController {
         }
         let e_yaw = wrap_angle(input.reference.yaw_rad - input.robot.yaw_rad);
         let torque = self.yaw_kp * e_yaw - self.yaw_kd * input.robot.yaw_rate_radps;
-        ControlOutput {
-            command: Command {
-                force_n: force,
-                torque_z_nm: torque,
-            },
-            status: ControlStatus::Ok,
-            slack_active: false,
-            solve_us: None,
-            qp_failed: false,
-        }
+        ControlOutput::from_command(Command {
+            force_n: force,
+            torque_z_nm: torque,
+        })
     }
 }

@@ -130,7 +130,7 @@ pub(super) fn control_step(
                 message: message.clone(),
             });
         }
-        d.metrics.observe_control(i, &out);
+        d.metrics.observe_control(i, t_s, &out);
         d.commands[i] = out.command;
         d.last_force_n[i] = out.command.force_n;
         statuses.push(out.status);

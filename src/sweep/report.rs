@@ -198,6 +198,11 @@ fn run_metrics(s: &Summary) -> Vec<Sample> {
         if excess.is_some() {
             out.push(sample("path_excess_ratio", Higher, excess));
         }
+        // Station keeping clear of obstacles, the worst robot (runs whose references stop).
+        let hold = max_of(robots.iter().filter_map(|r| r.hold_error_clear_m));
+        if hold.is_some() {
+            out.push(sample("hold_error_clear_m", Higher, hold));
+        }
         if robots.iter().any(|r| r.qp.solves > 0) {
             let slack: u64 = robots.iter().map(|r| r.slack_active_steps).sum();
             out.push(sample("slack_active_steps", Higher, Some(slack as f64)));

@@ -160,6 +160,54 @@ fn pool_runs_avoid_the_obstacle_and_hold_station_within_3_cm() {
     }
 }
 
+/// `file` run on `seed` with `overrides`.
+fn run_seed(file: &str, seed: u64, overrides: &[(&str, &str)]) -> RunSummary {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+    let seed = seed.to_string();
+    let mut all = vec![("seed", seed.as_str())];
+    all.extend_from_slice(overrides);
+    run(&Model::load(path, &all).unwrap())
+}
+
+#[test]
+fn regression_x_jets_robots_drifted_in_depth_with_the_current_they_could_not_push_against() {
+    // Fig 14 on seed 10: the Gauss-Markov current's vertical part carried the robot 5 cm down
+    // while the planar X drive dropped the depth command. Tilting the jets holds the depth.
+    let file = "scenarios/paper/fig14_pool_single.toml";
+    let tilted = run_seed(file, 10, &[]);
+    let flat = run_seed(file, 10, &[("robots[0].actuation.jet_tilt_max_deg", "0.0")]);
+    let (t, f) = (&tilted.robots[0], &flat.robots[0]);
+    assert!(
+        f.hold_error_m.unwrap() > 0.03,
+        "flat jets: {:?}",
+        f.hold_error_m
+    );
+    assert!(
+        t.hold_error_m.unwrap() < 0.01,
+        "tilted jets: {:?}",
+        t.hold_error_m
+    );
+    assert_eq!(tilted.contacts, 0);
+}
+
+#[test]
+fn regression_a_dodge_of_the_returning_obstacle_was_counted_as_failed_station_keeping() {
+    // Fig 17's obstacle bounces at the end of its track near robot-2's end point; on these
+    // seeds robot-2 dodges it in the last seconds. That is avoidance, not station keeping:
+    // `hold_error_clear_m` leaves each dodge (and the 5 s after it) out.
+    for seed in [10, 13, 19] {
+        let s = run_seed("scenarios/paper/fig17_pool_formation.toml", seed, &[]);
+        assert_eq!(s.contacts, 0, "seed {seed}");
+        let r2 = &s.robots[1];
+        assert!(r2.hold_error_m.unwrap() > 0.03, "seed {seed}: {r2:?}");
+        assert!(r2.hold_dodge_s > 0.0, "seed {seed}: {r2:?}");
+        for r in &s.robots {
+            let clear = r.hold_error_clear_m.unwrap();
+            assert!(clear < 0.01, "seed {seed}: {} {clear}", r.id);
+        }
+    }
+}
+
 #[test]
 fn noisy_sensing_moves_the_command_at_most_twice_as_much_as_truth() {
     // The controllers act on the observer's filtered estimates: the sensor noise must not turn
