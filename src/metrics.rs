@@ -834,23 +834,30 @@ mod tests {
         assert_eq!(p.a_at_min_m, None);
     }
 
-    #[test]
-    fn goal_time_is_settle_and_stay_and_motion_after_the_stop_is_hold_path() {
-        // One robot on a 1 m line at 0.1 m/s (stops at 10 s), run 20 s, tolerance 5 cm.
-        let model = Model::from_toml(
-            r#"
-            name = "t"
-            duration_s = 20.0
-            [pool]
-            kind = "open"
-            [[robots]]
-            start_m = [0.0, 0.0, -0.3]
-            reference = { kind = "line", end_m = [1.0, 0.0, -0.3], speed_mps = 0.1 }
-        "#,
+    /// One robot in open water on a 1 m line at 0.1 m/s (it stops at 10 s), run `duration_s`.
+    fn one_robot_on_a_1_m_line(duration_s: f64) -> Model {
+        Model::from_toml(
+            &format!(
+                r#"
+                name = "t"
+                duration_s = {duration_s:?}
+                [pool]
+                kind = "open"
+                [[robots]]
+                start_m = [0.0, 0.0, -0.3]
+                reference = {{ kind = "line", end_m = [1.0, 0.0, -0.3], speed_mps = 0.1 }}
+                "#
+            ),
             "t.toml",
             &[],
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn goal_time_is_settle_and_stay_and_motion_after_the_stop_is_hold_path() {
+        // One robot on a 1 m line at 0.1 m/s (stops at 10 s), run 20 s, tolerance 5 cm.
+        let model = one_robot_on_a_1_m_line(20.0);
         let refs = Reference::for_model(&model);
         let mut m = Metrics::new(&model, &refs);
         let goal: Vector3<f64> = Vector3::new(1.0, 0.0, -0.3);
@@ -893,20 +900,7 @@ mod tests {
     fn station_keeping_clear_of_obstacles_leaves_out_each_dodge_and_the_return_after_it() {
         // A 1 m line stopping at 10 s, run 40 s: at its goal but for a dodge 8 cm aside that
         // the controller reports from 24 s to 26 s, back at the goal at 28 s.
-        let model = Model::from_toml(
-            r#"
-            name = "t"
-            duration_s = 40.0
-            [pool]
-            kind = "open"
-            [[robots]]
-            start_m = [0.0, 0.0, -0.3]
-            reference = { kind = "line", end_m = [1.0, 0.0, -0.3], speed_mps = 0.1 }
-        "#,
-            "t.toml",
-            &[],
-        )
-        .unwrap();
+        let model = one_robot_on_a_1_m_line(40.0);
         let refs = Reference::for_model(&model);
         let mut m = Metrics::new(&model, &refs);
         let aside_m = |t: f64| match t {
