@@ -12,6 +12,11 @@ use crate::model::Model;
 /// Pairs the terminal summary prints (the closest, when there are more: a swarm's).
 const TERMINAL_PAIRS: usize = 12;
 
+/// `value` with `decimals` decimals, or "-" when there is none (a table cell).
+fn fixed_or_dash(value: Option<f64>, decimals: usize) -> String {
+    value.map_or_else(|| "-".to_string(), |x| format!("{x:.decimals$}"))
+}
+
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -296,12 +301,7 @@ impl VariantsSummary {
                 "min clearance m".into(),
                 c.variants
                     .iter()
-                    .map(|v| {
-                        v.summary
-                            .min_clearance_m
-                            .map(|x| format!("{x:.3}"))
-                            .unwrap_or("-".into())
-                    })
+                    .map(|v| fixed_or_dash(v.summary.min_clearance_m, 3))
                     .collect(),
             ),
         ];
@@ -344,19 +344,11 @@ impl VariantsSummary {
             ));
             rows.push((
                 format!("{id} hold err m"),
-                col(&|r| {
-                    r.hold_error_clear_m
-                        .map(|e| format!("{e:.3}"))
-                        .unwrap_or("-".into())
-                }),
+                col(&|r| fixed_or_dash(r.hold_error_clear_m, 3)),
             ));
             rows.push((
                 format!("{id} goal s"),
-                col(&|r| {
-                    r.time_to_goal_s
-                        .map(|t| format!("{t:.1}"))
-                        .unwrap_or("-".into())
-                }),
+                col(&|r| fixed_or_dash(r.time_to_goal_s, 1)),
             ));
         }
         let n_pairs = c

@@ -480,10 +480,11 @@ impl Controller for MpcController {
                 let r = sample(&reference.position_m, j);
                 // A reference that ran ahead of a held-up robot: no farther than lead_m.
                 let ahead = r - estimate.position_m;
-                let lead = vo::flatten(ahead, self.cfg.planar).norm();
+                let flat = vo::flatten(ahead, self.cfg.planar);
+                let lead = flat.norm();
                 if lead_m > 0.0 && lead > lead_m {
-                    let pulled = vo::flatten(ahead, self.cfg.planar) * (lead_m / lead);
-                    estimate.position_m + pulled + (ahead - vo::flatten(ahead, self.cfg.planar))
+                    // Pull the planned components in to lead_m; depth (when planar) stays.
+                    estimate.position_m + flat * (lead_m / lead) + (ahead - flat)
                 } else {
                     r
                 }
