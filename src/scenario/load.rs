@@ -1044,7 +1044,17 @@ fn found_words(found: &str) -> String {
     }
 }
 
+/// [`humanize_parts`] with any line break in the message (a quoted key or string value may
+/// hold one) written as `\n`: an error stays on one line, the one that names its place.
 fn humanize(message: &str) -> Human {
+    let mut h = humanize_parts(message);
+    if h.message.contains(['\n', '\r']) {
+        h.message = h.message.replace('\n', "\\n").replace('\r', "\\r");
+    }
+    h
+}
+
+fn humanize_parts(message: &str) -> Human {
     let plain = |message: String| Human {
         message,
         missing: None,
@@ -1198,6 +1208,14 @@ mod tests {
             value["currents"]["steady"]["velocity_mps"][0].as_float(),
             Some(0.1)
         );
+    }
+
+    #[test]
+    fn a_value_with_a_line_break_is_reported_on_one_line() {
+        // Found by the fuzz test: `--set robots[0].reference.kind="line\nbreak"`.
+        let h = humanize("unknown variant `line\nbreak`, expected one of `hold`, `line`");
+        assert!(!h.message.contains('\n'), "{}", h.message);
+        assert!(h.message.contains("`line\\nbreak`"), "{}", h.message);
     }
 
     #[test]
