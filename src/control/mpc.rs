@@ -15,6 +15,9 @@
 //! once it is spent, a rate-limited brake towards −m v / 1 s; the step reports
 //! [`ControlStatus::Fallback`] and is counted in [`MpcStats`].
 
+use std::time::Instant;
+
+use clarabel::solver::SolverStatus;
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -22,9 +25,10 @@ use rand_chacha::ChaCha8Rng;
 use super::model::{ModelParams, Prediction};
 use super::observer::{DisturbanceObserver, NeighbourFilter, ObserverNoise};
 use super::qp::{
-    QpBounds, QpDump, QpProblem, QpSolution, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow,
+    QpBounds, QpDump, QpForm, QpProblem, QpSolution, QpSolver, QpSpec, QpWeights, SolverOptions,
+    VoRow,
 };
-use super::vo::{self, ActiveVo, HalfPlane};
+use super::vo::{self, ActiveVo, HalfPlane, VoGeometry};
 use super::{Command, ControlInput, ControlOutput, ControlStatus, Controller};
 use crate::math::{self, wrap_angle};
 use crate::model::TRUTH_OBSERVER_SIGMA;
@@ -59,8 +63,11 @@ impl MpcVariant {
 pub struct MpcStats {
     /// Control steps.
     pub steps: u64,
-    /// QPs handed to clarabel.
+    /// QPs posed (solved by clarabel or by the unconstrained shortcut).
     pub solves: u64,
+    /// QPs whose unconstrained optimum satisfied every row, so clarabel was not called
+    /// (`controller.qp_unconstrained_first`).
+    pub unconstrained: u64,
     /// Steps that ended in a fallback command.
     pub fallbacks: u64,
     /// Steps whose slack ε was above the tolerance.
@@ -335,9 +342,23 @@ impl MpcController {
         active: &[ActiveVo],
     ) -> (Vec<HalfPlane>, Option<Vector3<f64>>) {
         let esc = self.cfg.vo_inside_escape_mps;
+        let bias = self.cfg.vo_starboard_bias;
         let nearest = |a: &ActiveVo| {
-            a.geometry
-                .nearest_half_plane(&(v_now - a.velocity_mps), &a.velocity_mps, esc)
+            let mut v_rel = v_now - a.velocity_mps;
+            if let (VoGeometry::Cone(c), true) = (&a.geometry, bias > 0.0) {
+                // Pass on the right: a relative velocity inside the cone and within
+                // bias · α of its axis on the port side escapes to starboard, so that two
+                // robots meeting head-on pick opposite legs instead of mirroring each other.
+                let s = vo::starboard(&c.axis);
+                let (along, across) = (v_rel.dot(&c.axis), v_rel.dot(&s));
+                if c.contains(&v_rel)
+                    && across < 0.0
+                    && (-across).atan2(along) < bias * c.half_angle_rad
+                {
+                    v_rel -= 2.0 * across * s;
+                }
+            }
+            a.geometry.nearest_half_plane(&v_rel, &a.velocity_mps, esc)
         };
         if self.variant != MpcVariant::RsAmpc {
             return (active.iter().map(nearest).collect(), None);
@@ -384,6 +405,33 @@ impl MpcController {
             }
         }
         (planes, Some(v_esc))
+    }
+
+    /// Assemble and solve the step's QP: first the exact unconstrained shortcut (when
+    /// enabled; `control::qp`'s `unconstrained_optimum`), then clarabel in the configured form.
+    fn solve_qp(&mut self, spec: &QpSpec<'_>) -> Result<QpSolution, String> {
+        let vo_rows: usize = spec.vo_rows.iter().map(|r| r.steps.len()).sum();
+        let form = self.cfg.qp_form.resolve(self.dims(), self.nc(), vo_rows);
+        if self.cfg.qp_unconstrained_first {
+            let started = Instant::now();
+            self.qp.assemble(QpForm::Condensed, spec);
+            if let Some(x) = self.qp.unconstrained_optimum() {
+                self.stats.unconstrained += 1;
+                return Ok(QpSolution {
+                    status: SolverStatus::Solved,
+                    x,
+                    iterations: 0,
+                    solve_us: started.elapsed().as_secs_f64() * 1e6,
+                    reused: false,
+                    unconstrained: true,
+                });
+            }
+            if form == QpForm::Condensed {
+                return self.solver.solve(&self.qp);
+            }
+        }
+        self.qp.assemble(form, spec);
+        self.solver.solve(&self.qp)
     }
 
     fn invalid_input(&self, input: &ControlInput<'_>) -> Option<String> {
@@ -558,7 +606,17 @@ impl Controller for MpcController {
                         .is_violated_by(&(v_ref - a.velocity_mps), self.cfg.vo_inside_escape_mps)
             });
             let v_now = vo::flatten(estimate.velocity_mps, self.cfg.planar);
-            let (planes, escape) = self.half_planes(&v_now, &active);
+            let (mut planes, escape) = self.half_planes(&v_now, &active);
+            let share = self.cfg.vo_robot_share;
+            if self.variant == MpcVariant::MoacAmpc && share < 1.0 {
+                // Reciprocity: a robot neighbour runs the same rule and takes the rest.
+                for (p, a) in planes.iter_mut().zip(&active) {
+                    if neighbours.get(a.neighbour).is_some_and(|n| n.is_robot) {
+                        let now = p.normal.dot(&v_now);
+                        p.bound_mps = now + share * (p.bound_mps - now);
+                    }
+                }
+            }
             let rows: Vec<VoRow> = planes
                 .iter()
                 .map(|p| {
@@ -577,17 +635,17 @@ impl Controller for MpcController {
             (Vec::new(), Vec::new(), None, false)
         };
 
+        let bounds = self.bounds;
         let spec = QpSpec {
             prediction: &pred,
             reference_position_m: &ref_p,
             reference_velocity_mps: &ref_v,
             weights: &weights,
-            bounds: &self.bounds,
+            bounds: &bounds,
             vo_rows: &vo_rows,
         };
-        self.qp.assemble(self.cfg.qp_form, &spec);
         self.stats.solves += 1;
-        let outcome = self.solver.solve(&self.qp);
+        let outcome = self.solve_qp(&spec);
         let solve_us = outcome.as_ref().ok().map(|s| s.solve_us);
         let mut info = MpcStepInfo {
             weights_pm2: Vector3::new(q[0], q[1], q[2]),

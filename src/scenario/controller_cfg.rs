@@ -214,6 +214,15 @@ pub struct ControllerConfig {
     /// the VO rows may demand, dimensionless in (0, 1] (0.8); keeps the rows reachable so that the
     /// one slack ε is not spent on the first steps (see `control::mpc`).
     pub vo_escape_authority: f64,
+    /// MOAC: share of the velocity change to a robot neighbour's cone boundary this robot takes
+    /// on, in (0, 1] (1, the paper: all of it; 0.5: ORCA's reciprocal half, the neighbour
+    /// taking the other half). The half-plane n·v ≥ β becomes n·v ≥ n·v_now + share·(β − n·v_now).
+    /// Obstacles do not reciprocate: their cones always take the whole change.
+    pub vo_robot_share: f64,
+    /// MOAC: pass on the right. A relative velocity inside a cone and within this fraction of
+    /// the cone's half-angle α of its axis on the port side escapes by the starboard leg
+    /// instead of the nearest one, in [0, 1] (0, the paper: always the nearest leg).
+    pub vo_starboard_bias: f64,
     /// MOAC / RS: most neighbours whose VO rows one QP gets: of those within `vo_threshold_m`,
     /// the nearest by the threshold's measure (ties by index), count (0, the default: all).
     pub vo_max_neighbours: usize,
@@ -242,6 +251,10 @@ pub struct ControllerConfig {
     /// MPC: QP form: `auto` (default: `condensed` while its dense part is small, else `sparse`;
     /// see `control::qp::QpForm`), `condensed` or `sparse`.
     pub qp_form: QpForm,
+    /// MPC: before clarabel, try the QP's cost minimiser with ε = 0 and no inequality row; when
+    /// it satisfies every row it is the exact optimum and clarabel is not called (true; see
+    /// `control::qp`'s `unconstrained_optimum`). false hands every QP to clarabel.
+    pub qp_unconstrained_first: bool,
     /// MPC: clarabel's iteration limit, count (200); 1 forces a fallback (for tests).
     pub solver_max_iter: u32,
     /// MPC: keep clarabel's solver between steps and update its data when the sparsity is
@@ -292,6 +305,8 @@ impl Default for ControllerConfig {
             vo_time_horizon_s: 10.0,
             vo_inside_escape_mps: 0.05,
             vo_escape_authority: 0.8,
+            vo_robot_share: 1.0,
+            vo_starboard_bias: 0.0,
             vo_max_neighbours: 0,
             vo_reach_s: 0.0,
             vo_row_stride: 1,
@@ -302,6 +317,7 @@ impl Default for ControllerConfig {
             model_linear_damping_nspm: [2.0, 2.0, 3.0],
             model_quadratic_damping_ns2pm2: [18.0, 18.0, 30.0],
             qp_form: QpForm::Auto,
+            qp_unconstrained_first: true,
             solver_max_iter: 200,
             solver_reuse: true,
         }
@@ -414,6 +430,24 @@ impl ControllerConfig {
                 format!("expected 1 ≤ nc ≤ np = {}, got {}", self.np, self.nc),
             );
         }
+        if !(0.0..=1.0).contains(&self.vo_starboard_bias) {
+            push(
+                "vo_starboard_bias",
+                format!(
+                    "expected 0 ≤ vo_starboard_bias ≤ 1, got {}",
+                    self.vo_starboard_bias
+                ),
+            );
+        }
+        if !(self.vo_robot_share > 0.0 && self.vo_robot_share <= 1.0) {
+            push(
+                "vo_robot_share",
+                format!(
+                    "expected 0 < vo_robot_share ≤ 1, got {}",
+                    self.vo_robot_share
+                ),
+            );
+        }
         if !(self.vo_escape_authority > 0.0 && self.vo_escape_authority <= 1.0) {
             push(
                 "vo_escape_authority",
@@ -502,6 +536,8 @@ mod tests {
             model_mass_kg: [6.5, 0.0, 6.5],
             vo_escape_authority: 1.5,
             vo_row_stride: 0,
+            vo_robot_share: 0.0,
+            vo_starboard_bias: f64::NAN,
             ..ControllerConfig::default()
         };
         let mut out = Vec::new();
@@ -513,10 +549,12 @@ mod tests {
             "controller.model_mass_kg",
             "controller.vo_escape_authority",
             "controller.vo_row_stride",
+            "controller.vo_robot_share",
+            "controller.vo_starboard_bias",
         ] {
             assert!(paths.contains(&p), "{p} missing from {paths:?}");
         }
-        assert_eq!(out.len(), 5, "{out:?}");
+        assert_eq!(out.len(), 7, "{out:?}");
     }
 
     #[test]

@@ -1066,6 +1066,9 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
             "duration_s=2",
             "--set",
             "controller.kind=moac-ampc",
+            // clarabel answers every QP, so the dump's iterations are clarabel's.
+            "--set",
+            "controller.qp_unconstrained_first=false",
             "--dump-qp",
             "robot-1:5",
         ],
@@ -1074,6 +1077,7 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
     let d: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("qp_robot-1_5.json")).unwrap())
             .unwrap();
+    assert_eq!(d["unconstrained"], false);
     let all = serde_json::to_value(DefaultSettings::<f64>::default()).unwrap();
     let settings = d["settings"].as_object().unwrap();
     for key in all.as_object().unwrap().keys() {

@@ -121,6 +121,11 @@ pub struct QpDump {
     pub status: String,
     /// Interior-point iterations.
     pub iterations: u32,
+    /// True when the exact unconstrained optimum answered and clarabel was not called
+    /// (`controller.qp_unconstrained_first`; status `Solved`, 0 iterations): a re-solve with
+    /// clarabel reaches the same x to its tolerance.
+    #[serde(default)]
+    pub unconstrained: bool,
 }
 
 impl QpDump {
@@ -166,9 +171,14 @@ impl QpSolver {
                 },
             })
             .collect();
-        let (solution, status, iterations) = match outcome {
-            Ok(s) => (Some(s.x.clone()), s.status.to_string(), s.iterations),
-            Err(e) => (None, e.clone(), 0),
+        let (solution, status, iterations, unconstrained) = match outcome {
+            Ok(s) => (
+                Some(s.x.clone()),
+                s.status.to_string(),
+                s.iterations,
+                s.unconstrained,
+            ),
+            Err(e) => (None, e.clone(), 0, false),
         };
         QpDump {
             form: qp.form,
@@ -187,6 +197,7 @@ impl QpSolver {
             solution,
             status,
             iterations,
+            unconstrained,
         }
     }
 }

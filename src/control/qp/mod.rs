@@ -24,6 +24,7 @@
 mod assembly;
 mod dump;
 mod solver;
+mod unconstrained;
 
 pub use dump::{ConeDump, CscDump, QpDump, SettingsDump};
 pub use solver::{QpSolution, QpSolver, SolverOptions};

@@ -39,6 +39,9 @@ pub struct QpSolution {
     pub solve_us: f64,
     /// True when the previous solver was updated instead of rebuilt.
     pub reused: bool,
+    /// True when the exact unconstrained optimum answered and clarabel was not called
+    /// (`QpProblem::unconstrained_optimum`; status `Solved`, 0 iterations).
+    pub unconstrained: bool,
 }
 
 impl QpSolution {
@@ -207,6 +210,7 @@ impl QpSolver {
             iterations: sol.iterations,
             solve_us,
             reused,
+            unconstrained: false,
         })
     }
 }
