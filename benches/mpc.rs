@@ -3,6 +3,9 @@
 //! cones' rows on every step or, past the control horizon, on every 2nd / 4th / 20th
 //! (`vo_row_stride`).
 //!
+//! `first` says whether the exact unconstrained shortcut ran before clarabel
+//! (`qp_unconstrained_first`, the default) or every QP went to clarabel.
+//!
 //! `cargo bench --bench mpc` prints a p50/p99 table of per-step latency over a replayed
 //! closed-loop run first, then criterion's own estimates. `-- --quick` shortens criterion.
 
@@ -110,6 +113,7 @@ fn controller(
     n_vo: usize,
     nc: usize,
     vo_row_stride: usize,
+    unconstrained_first: bool,
 ) -> MpcController {
     let kind = if n_vo == 0 {
         ControllerKind::Mpc
@@ -122,6 +126,7 @@ fn controller(
         solver_reuse: reuse,
         nc,
         vo_row_stride,
+        qp_unconstrained_first: unconstrained_first,
         ..ControllerConfig::default()
     };
     let variant = if n_vo == 0 {
@@ -156,10 +161,11 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 fn percentiles(frames: &[Vec<Frame>]) {
     println!("per-step latency over replayed runs (model build + QP + solve), µs");
     println!(
-        "{:<3} {:<10} {:<6} {:>4} {:>6} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9}",
+        "{:<3} {:<10} {:<6} {:<6} {:>4} {:>6} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9}",
         "Nc",
         "form",
         "reuse",
+        "first",
         "VO",
         "stride",
         "p50",
@@ -176,18 +182,26 @@ fn percentiles(frames: &[Vec<Frame>]) {
                 "    (Nc {nc}, {n_vo} VO: `auto` picks {:?})",
                 QpForm::Auto.resolve(2, nc, n_vo * 20)
             );
-            // (form, solver kept, vo_row_stride): the cones' rows also thinned, solver kept.
+            // (form, solver kept, vo_row_stride, unconstrained shortcut first): the cones'
+            // rows also thinned, solver kept.
             let mut cases = Vec::new();
             for form in [QpForm::Condensed, QpForm::Sparse] {
-                cases.extend([(form, true, 1), (form, false, 1)]);
+                cases.extend([
+                    (form, true, 1, true),
+                    (form, true, 1, false),
+                    (form, false, 1, true),
+                ]);
             }
             if n_vo > 0 {
                 for k in [2usize, 4, 20] {
-                    cases.extend([(QpForm::Condensed, true, k), (QpForm::Sparse, true, k)]);
+                    cases.extend([
+                        (QpForm::Condensed, true, k, true),
+                        (QpForm::Sparse, true, k, true),
+                    ]);
                 }
             }
-            for (form, reuse, stride) in cases {
-                let mut ctl = controller(form, reuse, n_vo, nc, stride);
+            for (form, reuse, stride, first) in cases {
+                let mut ctl = controller(form, reuse, n_vo, nc, stride, first);
                 // Warm-up pass, then three timed passes.
                 for f in run.iter() {
                     black_box(step(&mut ctl, f));
@@ -208,10 +222,11 @@ fn percentiles(frames: &[Vec<Frame>]) {
                 let stats = ctl.stats();
                 let rows = ctl.last_qp().map_or(0, |d| d.b.len());
                 println!(
-                    "{:<3} {:<10} {:<6} {:>4} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>6.1} {:>9.1}",
+                    "{:<3} {:<10} {:<6} {:<6} {:>4} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>6.1} {:>9.1}",
                     nc,
                     format!("{form:?}"),
                     reuse,
+                    first,
                     n_vo,
                     stride,
                     percentile(&t, 0.5),
@@ -240,15 +255,16 @@ fn main() {
         let mut g = c.benchmark_group(format!("mpc_step_np20_nc5_2d_vo{n_vo}"));
         let strides: &[usize] = if n_vo > 0 { &[1, 4, 20] } else { &[1] };
         for form in [QpForm::Condensed, QpForm::Sparse] {
-            for (reuse, stride) in [(true, 1), (false, 1)]
+            for (reuse, stride, first) in [(true, 1, true), (true, 1, false), (false, 1, true)]
                 .into_iter()
-                .chain(strides[1..].iter().map(|&k| (true, k)))
+                .chain(strides[1..].iter().map(|&k| (true, k, true)))
             {
-                let mut ctl = controller(form, reuse, n_vo, 5, stride);
+                let mut ctl = controller(form, reuse, n_vo, 5, stride, first);
                 let mut i = 0usize;
                 let name = format!(
-                    "{form:?}{}{}",
+                    "{form:?}{}{}{}",
                     if reuse { "" } else { "-rebuild" },
+                    if first { "" } else { "-clarabel-only" },
                     if stride > 1 {
                         format!("-stride{stride}")
                     } else {
