@@ -412,26 +412,33 @@ impl MpcController {
     fn solve_qp(&mut self, spec: &QpSpec<'_>) -> Result<QpSolution, String> {
         let vo_rows: usize = spec.vo_rows.iter().map(|r| r.steps.len()).sum();
         let form = self.cfg.qp_form.resolve(self.dims(), self.nc(), vo_rows);
+        let mut tried_us = 0.0;
         if self.cfg.qp_unconstrained_first {
-            let started = Instant::now();
             self.qp.assemble(QpForm::Condensed, spec);
-            if let Some(x) = self.qp.unconstrained_optimum() {
+            // Timed as clarabel's solves are: without the assembly.
+            let started = Instant::now();
+            let x = self.qp.unconstrained_optimum();
+            tried_us = started.elapsed().as_secs_f64() * 1e6;
+            if let Some(x) = x {
                 self.stats.unconstrained += 1;
                 return Ok(QpSolution {
                     status: SolverStatus::Solved,
                     x,
                     iterations: 0,
-                    solve_us: started.elapsed().as_secs_f64() * 1e6,
+                    solve_us: tried_us,
                     reused: false,
                     unconstrained: true,
                 });
             }
-            if form == QpForm::Condensed {
-                return self.solver.solve(&self.qp);
-            }
         }
-        self.qp.assemble(form, spec);
-        self.solver.solve(&self.qp)
+        if !(self.cfg.qp_unconstrained_first && form == QpForm::Condensed) {
+            self.qp.assemble(form, spec);
+        }
+        // The QP's time includes the shortcut's try.
+        self.solver.solve(&self.qp).map(|mut s| {
+            s.solve_us += tried_us;
+            s
+        })
     }
 
     fn invalid_input(&self, input: &ControlInput<'_>) -> Option<String> {
