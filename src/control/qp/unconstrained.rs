@@ -20,12 +20,19 @@ impl QpProblem {
     /// positive definite.
     pub fn unconstrained_optimum(&self) -> Option<Vec<f64>> {
         let x = self.unconstrained_optimum_x()?;
-        (self.satisfies_bounds(&x) && self.violated_vo_rows(&x, 0.0).is_empty()).then_some(x)
+        // Every row is Ax ≤ b (one nonnegative cone, as `unconstrained_optimum_x` checks).
+        let mut ax = vec![0.0; self.b.len()];
+        for (c, xc) in x.iter().enumerate() {
+            for k in self.a.colptr[c]..self.a.colptr[c + 1] {
+                ax[self.a.rowval[k]] += self.a.nzval[k] * xc;
+            }
+        }
+        ax.iter().zip(&self.b).all(|(l, r)| l <= r).then_some(x)
     }
 
     /// The minimiser of this condensed problem's cost with ε = 0 and no inequality row, feasible
     /// or not; `None` as for [`Self::unconstrained_optimum`].
-    pub fn unconstrained_optimum_x(&self) -> Option<Vec<f64>> {
+    fn unconstrained_optimum_x(&self) -> Option<Vec<f64>> {
         if self.form != QpForm::Condensed
             || !self
                 .cones
@@ -65,50 +72,6 @@ impl QpProblem {
         let mut x: Vec<f64> = du.iter().copied().collect();
         x.push(0.0);
         x.iter().all(|v| v.is_finite()).then_some(x)
-    }
-
-    /// True when `x` satisfies this condensed problem's rows other than the VO rows (the Δτ
-    /// and τ bounds and ε ≥ 0), exactly.
-    pub fn satisfies_bounds(&self, x: &[f64]) -> bool {
-        let r0 = self.vo_row0();
-        let eps_row = r0 + self.vo_rows;
-        let mut ax = vec![0.0; self.b.len()];
-        for (c, xc) in x.iter().enumerate().take(self.a.n) {
-            for k in self.a.colptr[c]..self.a.colptr[c + 1] {
-                let r = self.a.rowval[k];
-                if r < r0 || r == eps_row {
-                    ax[r] += self.a.nzval[k] * xc;
-                }
-            }
-        }
-        (0..r0)
-            .chain(std::iter::once(eps_row))
-            .all(|r| ax[r] <= self.b[r])
-    }
-}
-
-impl QpProblem {
-    /// First VO row of a condensed problem (after the 4·dims·Nc input-bound rows).
-    fn vo_row0(&self) -> usize {
-        4 * self.dims * self.nc
-    }
-
-    /// VO rows (0-based among the VO rows) of this condensed problem that `x` violates by
-    /// more than `tol`.
-    pub fn violated_vo_rows(&self, x: &[f64], tol: f64) -> Vec<usize> {
-        let r0 = self.vo_row0();
-        let mut ax = vec![0.0; self.vo_rows];
-        for (c, xc) in x.iter().enumerate().take(self.a.n) {
-            for k in self.a.colptr[c]..self.a.colptr[c + 1] {
-                let r = self.a.rowval[k];
-                if (r0..r0 + self.vo_rows).contains(&r) {
-                    ax[r - r0] += self.a.nzval[k] * xc;
-                }
-            }
-        }
-        (0..self.vo_rows)
-            .filter(|&i| ax[i] > self.b[r0 + i] + tol)
-            .collect()
     }
 }
 
