@@ -301,6 +301,23 @@ impl NeighbourFilter {
             0.0,
             noise.velocity_sigma_mps.powi(2),
         );
+        // The gain and covariance update depend on the covariance only, and every filter starts
+        // from the same one and sees the same F, Q, R: compute them once per distinct
+        // covariance (bit for bit) instead of once per neighbour and axis.
+        let mut cached: Option<(Matrix2<f64>, Option<(Matrix2<f64>, Matrix2<f64>)>)> = None;
+        let mut gain = |cov: &Matrix2<f64>| match &cached {
+            Some((c, out)) if c == cov => *out,
+            _ => {
+                let cp = f * *cov * f.transpose() + q;
+                let out = (cp + r).try_inverse().map(|s_inv| {
+                    let k = cp * s_inv;
+                    let i_k = Matrix2::identity() - k;
+                    (k, i_k * cp * i_k.transpose() + k * r * k.transpose())
+                });
+                cached = Some((*cov, out));
+                out
+            }
+        };
         neighbours
             .iter()
             .zip(self.filters.iter_mut())
@@ -309,15 +326,7 @@ impl NeighbourFilter {
                 for (a, (x, cov)) in axes.iter_mut().enumerate() {
                     let y = Vector2::new(nb.position_m[a], nb.velocity_mps[a]);
                     let xp = f * *x;
-                    let cp = f * *cov * f.transpose() + q;
-                    let next = (cp + r).try_inverse().map(|s_inv| {
-                        let k = cp * s_inv;
-                        let i_k = Matrix2::identity() - k;
-                        (
-                            xp + k * (y - xp),
-                            i_k * cp * i_k.transpose() + k * r * k.transpose(),
-                        )
-                    });
+                    let next = gain(cov).map(|(k, cn)| (xp + k * (y - xp), cn));
                     match next.filter(|(x, c)| x.iter().chain(c.iter()).all(|v| v.is_finite())) {
                         Some((xn, cn)) => {
                             *x = xn;
