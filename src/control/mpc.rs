@@ -624,19 +624,14 @@ impl Controller for MpcController {
                     }
                 }
             }
-            let rows: Vec<VoRow> = planes
-                .iter()
-                .map(|p| {
-                    vo::to_row(
-                        p,
-                        &pred,
-                        &self.bounds,
-                        self.cfg.vo_escape_authority,
-                        self.cfg.vo_form,
-                        self.cfg.vo_row_stride,
-                    )
-                })
-                .collect();
+            let rows: Vec<VoRow> = vo::to_rows(
+                &planes,
+                &pred,
+                &self.bounds,
+                self.cfg.vo_escape_authority,
+                self.cfg.vo_form,
+                self.cfg.vo_row_stride,
+            );
             (active, rows, escape, avoiding)
         } else {
             (Vec::new(), Vec::new(), None, false)

@@ -432,58 +432,108 @@ pub fn to_row(
     form: VoForm,
     stride: usize,
 ) -> VoRow {
+    let mut rows = to_rows(
+        std::slice::from_ref(plane),
+        prediction,
+        bounds,
+        authority,
+        form,
+        stride,
+    );
+    rows.pop().unwrap_or(VoRow {
+        normal: plane.normal,
+        bound_mps: Vec::new(),
+        incremental: form == VoForm::Incremental,
+        steps: Vec::new(),
+    })
+}
+
+/// [`to_row`] for each of `planes`, in order: the reachable velocities and the posed steps,
+/// which depend on the robot and not on the plane, are computed once.
+pub fn to_rows(
+    planes: &[HalfPlane],
+    prediction: &Prediction,
+    bounds: &QpBounds,
+    authority: f64,
+    form: VoForm,
+    stride: usize,
+) -> Vec<VoRow> {
+    if planes.is_empty() {
+        return Vec::new();
+    }
     let np = prediction.np();
+    let reachable: Vec<(Vec<f64>, Vec<f64>)> = prediction
+        .axes
+        .iter()
+        .enumerate()
+        .map(|(a, ax)| {
+            ax.reachable_velocity(
+                bounds.dtau_min_n[a],
+                bounds.dtau_max_n[a],
+                bounds.tau_min_n[a],
+                bounds.tau_max_n[a],
+            )
+        })
+        .collect();
+    let all_steps = vo_steps(np, prediction.nc(), stride);
     let mut free = vec![0.0; np];
     let mut reach = vec![0.0; np];
     // The lowest n·v_{k+j} any input within the bounds reaches.
     let mut floor = vec![0.0; np];
-    let mut now = 0.0;
-    for (a, ax) in prediction.axes.iter().enumerate() {
-        let n_a = plane.normal[a];
-        let (lo, hi) = ax.reachable_velocity(
-            bounds.dtau_min_n[a],
-            bounds.dtau_max_n[a],
-            bounds.tau_min_n[a],
-            bounds.tau_max_n[a],
-        );
-        now += n_a * ax.initial.velocity_mps;
-        for j in 0..np {
-            free[j] += n_a * ax.free_velocity_mps[j];
-            reach[j] += n_a * if n_a >= 0.0 { hi[j] } else { lo[j] };
-            floor[j] += n_a * if n_a >= 0.0 { lo[j] } else { hi[j] };
-        }
-    }
-    let capped = |j: usize, bound: f64| {
-        let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
-        bound.min(demand)
-    };
-    let (bound_mps, incremental): (Vec<f64>, bool) = match form {
-        VoForm::Absolute => ((0..np).map(|j| capped(j, plane.bound_mps)).collect(), false),
-        VoForm::Incremental => (
-            (0..np)
-                .map(|j| {
-                    if j == 0 {
-                        capped(0, plane.bound_mps.max(now))
-                    } else {
-                        0.0
-                    }
-                })
-                .collect(),
-            true,
-        ),
-    };
-    let mut steps = vo_steps(np, prediction.nc(), stride);
-    if !incremental {
-        // A row every input within the bounds satisfies is redundant: leaving it out changes
-        // neither the feasible set nor the optimum, and saves the solver a row.
-        steps.retain(|&j| floor[j] < bound_mps[j]);
-    }
-    VoRow {
-        normal: plane.normal,
-        bound_mps,
-        incremental,
-        steps,
-    }
+    planes
+        .iter()
+        .map(|plane| {
+            free.iter_mut().for_each(|v| *v = 0.0);
+            reach.iter_mut().for_each(|v| *v = 0.0);
+            floor.iter_mut().for_each(|v| *v = 0.0);
+            let mut now = 0.0;
+            for (a, (ax, (lo, hi))) in prediction.axes.iter().zip(&reachable).enumerate() {
+                let n_a = plane.normal[a];
+                now += n_a * ax.initial.velocity_mps;
+                for j in 0..np {
+                    free[j] += n_a * ax.free_velocity_mps[j];
+                    reach[j] += n_a * if n_a >= 0.0 { hi[j] } else { lo[j] };
+                    floor[j] += n_a * if n_a >= 0.0 { lo[j] } else { hi[j] };
+                }
+            }
+            let capped = |j: usize, bound: f64| {
+                let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
+                bound.min(demand)
+            };
+            let (bound_mps, incremental): (Vec<f64>, bool) = match form {
+                VoForm::Absolute => ((0..np).map(|j| capped(j, plane.bound_mps)).collect(), false),
+                VoForm::Incremental => (
+                    (0..np)
+                        .map(|j| {
+                            if j == 0 {
+                                capped(0, plane.bound_mps.max(now))
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect(),
+                    true,
+                ),
+            };
+            let steps = if incremental {
+                all_steps.clone()
+            } else {
+                // A row every input within the bounds satisfies is redundant: leaving it out
+                // changes neither the feasible set nor the optimum, and saves the solver a row.
+                all_steps
+                    .iter()
+                    .copied()
+                    .filter(|&j| floor[j] < bound_mps[j])
+                    .collect()
+            };
+            VoRow {
+                normal: plane.normal,
+                bound_mps,
+                incremental,
+                steps,
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
