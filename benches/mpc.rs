@@ -4,7 +4,9 @@
 //! (`vo_row_stride`).
 //!
 //! `first` says whether the exact unconstrained shortcut ran before clarabel
-//! (`qp_unconstrained_first`, the default) or every QP went to clarabel.
+//! (`qp_unconstrained_first`, the default) or every QP went to clarabel; `method` whether
+//! clarabel (`clarabel`, the default) or the dense dual active-set method (`active-set`,
+//! `qp_solver = "dual-active-set"`, condensed only) solved the QPs.
 //!
 //! `cargo bench --bench mpc` prints a p50/p99 table of per-step latency over a replayed
 //! closed-loop run first, then criterion's own estimates. `-- --quick` shortens criterion.
@@ -18,7 +20,7 @@ use shoal::control::{
     BodyEstimate, ControlInput, Controller, MpcController, MpcVariant, QpForm, ReferenceHorizon,
     RobotEstimate,
 };
-use shoal::scenario::{ControllerConfig, ControllerKind};
+use shoal::scenario::{ControllerConfig, ControllerKind, QpSolverKind};
 
 const T_S: f64 = 0.1;
 
@@ -114,6 +116,7 @@ fn controller(
     nc: usize,
     vo_row_stride: usize,
     unconstrained_first: bool,
+    solver: QpSolverKind,
 ) -> MpcController {
     let kind = if n_vo == 0 {
         ControllerKind::Mpc
@@ -127,6 +130,7 @@ fn controller(
         nc,
         vo_row_stride,
         qp_unconstrained_first: unconstrained_first,
+        qp_solver: solver,
         ..ControllerConfig::default()
     };
     let variant = if n_vo == 0 {
@@ -161,11 +165,12 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 fn percentiles(frames: &[Vec<Frame>]) {
     println!("per-step latency over replayed runs (model build + QP + solve), µs");
     println!(
-        "{:<3} {:<10} {:<6} {:<6} {:>4} {:>6} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9}",
+        "{:<3} {:<10} {:<6} {:<6} {:<10} {:>4} {:>6} {:>9} {:>9} {:>9} {:>9} {:>6} {:>6} {:>9}",
         "Nc",
         "form",
         "reuse",
         "first",
+        "method",
         "VO",
         "stride",
         "p50",
@@ -182,26 +187,30 @@ fn percentiles(frames: &[Vec<Frame>]) {
                 "    (Nc {nc}, {n_vo} VO: `auto` picks {:?})",
                 QpForm::Auto.resolve(2, nc, n_vo * 20)
             );
-            // (form, solver kept, vo_row_stride, unconstrained shortcut first): the cones'
-            // rows also thinned, solver kept.
+            // (form, solver kept, vo_row_stride, unconstrained shortcut first, method): the
+            // cones' rows also thinned, solver kept.
+            let clarabel = QpSolverKind::Clarabel;
+            let active_set = QpSolverKind::DualActiveSet;
             let mut cases = Vec::new();
             for form in [QpForm::Condensed, QpForm::Sparse] {
                 cases.extend([
-                    (form, true, 1, true),
-                    (form, true, 1, false),
-                    (form, false, 1, true),
+                    (form, true, 1, true, clarabel),
+                    (form, true, 1, false, clarabel),
+                    (form, false, 1, true, clarabel),
                 ]);
             }
+            cases.push((QpForm::Condensed, true, 1, true, active_set));
             if n_vo > 0 {
                 for k in [2usize, 4, 20] {
                     cases.extend([
-                        (QpForm::Condensed, true, k, true),
-                        (QpForm::Sparse, true, k, true),
+                        (QpForm::Condensed, true, k, true, clarabel),
+                        (QpForm::Sparse, true, k, true, clarabel),
+                        (QpForm::Condensed, true, k, true, active_set),
                     ]);
                 }
             }
-            for (form, reuse, stride, first) in cases {
-                let mut ctl = controller(form, reuse, n_vo, nc, stride, first);
+            for (form, reuse, stride, first, method) in cases {
+                let mut ctl = controller(form, reuse, n_vo, nc, stride, first, method);
                 // Warm-up pass, then three timed passes.
                 for f in run.iter() {
                     black_box(step(&mut ctl, f));
@@ -222,11 +231,12 @@ fn percentiles(frames: &[Vec<Frame>]) {
                 let stats = ctl.stats();
                 let rows = ctl.last_qp().map_or(0, |d| d.b.len());
                 println!(
-                    "{:<3} {:<10} {:<6} {:<6} {:>4} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>6.1} {:>9.1}",
+                    "{:<3} {:<10} {:<6} {:<6} {:<10} {:>4} {:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>6} {:>6.1} {:>9.1}",
                     nc,
                     format!("{form:?}"),
                     reuse,
                     first,
+                    if method == active_set { "active-set" } else { "clarabel" },
                     n_vo,
                     stride,
                     percentile(&t, 0.5),
@@ -255,16 +265,32 @@ fn main() {
         let mut g = c.benchmark_group(format!("mpc_step_np20_nc5_2d_vo{n_vo}"));
         let strides: &[usize] = if n_vo > 0 { &[1, 4, 20] } else { &[1] };
         for form in [QpForm::Condensed, QpForm::Sparse] {
-            for (reuse, stride, first) in [(true, 1, true), (true, 1, false), (false, 1, true)]
-                .into_iter()
-                .chain(strides[1..].iter().map(|&k| (true, k, true)))
+            let active_set =
+                (form == QpForm::Condensed).then_some((true, 1, true, QpSolverKind::DualActiveSet));
+            for (reuse, stride, first, method) in [
+                (true, 1, true, QpSolverKind::Clarabel),
+                (true, 1, false, QpSolverKind::Clarabel),
+                (false, 1, true, QpSolverKind::Clarabel),
+            ]
+            .into_iter()
+            .chain(
+                strides[1..]
+                    .iter()
+                    .map(|&k| (true, k, true, QpSolverKind::Clarabel)),
+            )
+            .chain(active_set)
             {
-                let mut ctl = controller(form, reuse, n_vo, 5, stride, first);
+                let mut ctl = controller(form, reuse, n_vo, 5, stride, first, method);
                 let mut i = 0usize;
                 let name = format!(
-                    "{form:?}{}{}{}",
+                    "{form:?}{}{}{}{}",
                     if reuse { "" } else { "-rebuild" },
                     if first { "" } else { "-clarabel-only" },
+                    if method == QpSolverKind::DualActiveSet {
+                        "-dual-active-set"
+                    } else {
+                        ""
+                    },
                     if stride > 1 {
                         format!("-stride{stride}")
                     } else {

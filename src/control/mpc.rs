@@ -25,14 +25,14 @@ use rand_chacha::ChaCha8Rng;
 use super::model::{ModelParams, Prediction};
 use super::observer::{DisturbanceObserver, NeighbourFilter, ObserverNoise};
 use super::qp::{
-    QpBounds, QpDump, QpForm, QpProblem, QpSolution, QpSolver, QpSpec, QpWeights, SolverOptions,
-    VoRow,
+    ActiveSetStatus, QpBounds, QpDump, QpForm, QpProblem, QpSolution, QpSolver, QpSpec, QpWeights,
+    SolverOptions, VoRow,
 };
 use super::vo::{self, ActiveVo, HalfPlane, VoGeometry};
 use super::{Command, ControlInput, ControlOutput, ControlStatus, Controller};
 use crate::math::{self, wrap_angle};
 use crate::model::TRUTH_OBSERVER_SIGMA;
-use crate::scenario::{AmpcWeightAxes, ControllerConfig, OffsetFree};
+use crate::scenario::{AmpcWeightAxes, ControllerConfig, OffsetFree, QpSolverKind};
 
 /// Which member of the family.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,11 +63,15 @@ impl MpcVariant {
 pub struct MpcStats {
     /// Control steps.
     pub steps: u64,
-    /// QPs posed (solved by clarabel or by the unconstrained shortcut).
+    /// QPs posed (solved by clarabel, the dual active-set method or the unconstrained shortcut).
     pub solves: u64,
-    /// QPs whose unconstrained optimum satisfied every row, so clarabel was not called
+    /// QPs whose unconstrained optimum satisfied every row, so no solver was called
     /// (`controller.qp_unconstrained_first`).
     pub unconstrained: u64,
+    /// QPs the dual active-set method solved (`controller.qp_solver = "dual-active-set"`).
+    pub active_set: u64,
+    /// QPs the dual active-set method did not end Solved, handed to clarabel.
+    pub active_set_failures: u64,
     /// Steps that ended in a fallback command.
     pub fallbacks: u64,
     /// Steps whose slack ε was above the tolerance.
@@ -111,7 +115,8 @@ pub struct MpcStepInfo {
     pub predicted_velocity_mps: Vec<Vector3<f64>>,
     /// The slack ε, m/s.
     pub slack_mps: f64,
-    /// clarabel's iterations (0 when it did not run).
+    /// The solver's iterations: clarabel's, or the dual active-set method's changes (0 when
+    /// neither ran).
     pub iterations: u32,
 }
 
@@ -128,6 +133,8 @@ pub struct MpcController {
     solver: QpSolver,
     qp: QpProblem,
     last_outcome: Option<Result<QpSolution, String>>,
+    /// The rows the last dual active-set solve ended with: tried first by the next one.
+    active_set_hint: Vec<usize>,
     plan_tau_n: Vec<Vector3<f64>>,
     plan_cursor: usize,
     rng: ChaCha8Rng,
@@ -181,6 +188,7 @@ impl MpcController {
             }),
             qp: QpProblem::default(),
             last_outcome: None,
+            active_set_hint: Vec::new(),
             plan_tau_n: Vec::new(),
             plan_cursor: 0,
             rng: ChaCha8Rng::seed_from_u64(mix_seed(seed, config.rs_seed_stream)),
@@ -411,10 +419,18 @@ impl MpcController {
     /// enabled; `control::qp`'s `unconstrained_optimum`), then clarabel in the configured form.
     fn solve_qp(&mut self, spec: &QpSpec<'_>) -> Result<QpSolution, String> {
         let vo_rows: usize = spec.vo_rows.iter().map(|r| r.steps.len()).sum();
-        let form = self.cfg.qp_form.resolve(self.dims(), self.nc(), vo_rows);
+        let active_set = self.cfg.qp_solver == QpSolverKind::DualActiveSet;
+        // Validation keeps `dual-active-set` off the sparse form.
+        let form = if active_set {
+            QpForm::Condensed
+        } else {
+            self.cfg.qp_form.resolve(self.dims(), self.nc(), vo_rows)
+        };
+        let mut assembled = None;
         let mut tried_us = 0.0;
         if self.cfg.qp_unconstrained_first {
             self.qp.assemble(QpForm::Condensed, spec);
+            assembled = Some(QpForm::Condensed);
             // Timed as clarabel's solves are: without the assembly.
             let started = Instant::now();
             let x = self.qp.unconstrained_optimum();
@@ -428,13 +444,39 @@ impl MpcController {
                     solve_us: tried_us,
                     reused: false,
                     unconstrained: true,
+                    active_set: false,
                 });
             }
         }
-        if !(self.cfg.qp_unconstrained_first && form == QpForm::Condensed) {
+        if assembled != Some(form) {
             self.qp.assemble(form, spec);
         }
-        // The QP's time includes the shortcut's try.
+        if active_set {
+            let started = Instant::now();
+            // A safety net only: the active set changes a few times per bound or cone.
+            let max_changes = 10 * (self.qp.b.len() + self.qp.q.len()) as u32;
+            let solved = self
+                .qp
+                .solve_dual_active_set(max_changes, &self.active_set_hint);
+            tried_us += started.elapsed().as_secs_f64() * 1e6;
+            match solved {
+                Some(s) if s.status == ActiveSetStatus::Solved => {
+                    self.stats.active_set += 1;
+                    self.active_set_hint.clone_from(&s.active_rows);
+                    return Ok(QpSolution {
+                        status: SolverStatus::Solved,
+                        x: s.x,
+                        iterations: s.iterations,
+                        solve_us: tried_us,
+                        reused: false,
+                        unconstrained: false,
+                        active_set: true,
+                    });
+                }
+                _ => self.stats.active_set_failures += 1,
+            }
+        }
+        // The QP's time includes the tries before clarabel.
         self.solver.solve(&self.qp).map(|mut s| {
             s.solve_us += tried_us;
             s

@@ -19,6 +19,18 @@ pub enum QpForm {
     Sparse,
 }
 
+/// Which method solves the MPC controllers' QPs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum QpSolverKind {
+    /// clarabel's interior point, in the form `qp_form` names (the default).
+    #[default]
+    Clarabel,
+    /// A dense dual active-set method (Goldfarb–Idnani) on the condensed form, exact, with
+    /// clarabel (condensed) when it does not end Solved; see `control::qp`'s `active_set`.
+    DualActiveSet,
+}
+
 /// What the VO threshold (`vo_threshold_m`) is compared with.
 ///
 /// The paper's pool runs start avoiding "when the distance between the robot and the obstacle
@@ -255,6 +267,9 @@ pub struct ControllerConfig {
     /// it satisfies every row it is the exact optimum and clarabel is not called (true; see
     /// `control::qp`'s `unconstrained_optimum`). false hands every QP to clarabel.
     pub qp_unconstrained_first: bool,
+    /// MPC: the QP's solver: `clarabel` (default) or `dual-active-set` (exact, condensed form
+    /// only, clarabel when it fails; several times faster on a crowd's many-row QPs).
+    pub qp_solver: QpSolverKind,
     /// MPC: clarabel's iteration limit, count (200); 1 forces a fallback (for tests).
     pub solver_max_iter: u32,
     /// MPC: keep clarabel's solver between steps and update its data when the sparsity is
@@ -318,6 +333,7 @@ impl Default for ControllerConfig {
             model_quadratic_damping_ns2pm2: [18.0, 18.0, 30.0],
             qp_form: QpForm::Auto,
             qp_unconstrained_first: true,
+            qp_solver: QpSolverKind::Clarabel,
             solver_max_iter: 200,
             solver_reuse: true,
         }
@@ -430,6 +446,12 @@ impl ControllerConfig {
                 format!("expected 1 ≤ nc ≤ np = {}, got {}", self.np, self.nc),
             );
         }
+        if self.qp_solver == QpSolverKind::DualActiveSet && self.qp_form == QpForm::Sparse {
+            push(
+                "qp_solver",
+                "the dual active-set solver takes the condensed form: set qp_form to \"auto\" or \"condensed\", or qp_solver to \"clarabel\"".to_string(),
+            );
+        }
         if !(0.0..=1.0).contains(&self.vo_starboard_bias) {
             push(
                 "vo_starboard_bias",
@@ -538,6 +560,8 @@ mod tests {
             vo_row_stride: 0,
             vo_robot_share: 0.0,
             vo_starboard_bias: f64::NAN,
+            qp_solver: QpSolverKind::DualActiveSet,
+            qp_form: QpForm::Sparse,
             ..ControllerConfig::default()
         };
         let mut out = Vec::new();
@@ -551,10 +575,11 @@ mod tests {
             "controller.vo_row_stride",
             "controller.vo_robot_share",
             "controller.vo_starboard_bias",
+            "controller.qp_solver",
         ] {
             assert!(paths.contains(&p), "{p} missing from {paths:?}");
         }
-        assert_eq!(out.len(), 7, "{out:?}");
+        assert_eq!(out.len(), 8, "{out:?}");
     }
 
     #[test]
@@ -567,5 +592,8 @@ mod tests {
         assert_eq!(cfg.nc, 5);
         let cfg: ControllerConfig = toml::from_str("kind = \"rs-ampc\"").unwrap();
         assert_eq!(cfg.kind, ControllerKind::RsAmpc);
+        assert_eq!(cfg.qp_solver, QpSolverKind::Clarabel);
+        let cfg: ControllerConfig = toml::from_str("qp_solver = \"dual-active-set\"").unwrap();
+        assert_eq!(cfg.qp_solver, QpSolverKind::DualActiveSet);
     }
 }

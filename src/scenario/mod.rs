@@ -18,7 +18,7 @@ mod validate;
 pub use assert_cfg::{AssertConfig, AssertOverride};
 pub use camera_cfg::{CameraConfig, FrameRenderer};
 pub use controller_cfg::{
-    AmpcWeightAxes, ControllerConfig, ControllerKind, OffsetFree, QpForm, VoForm,
+    AmpcWeightAxes, ControllerConfig, ControllerKind, OffsetFree, QpForm, QpSolverKind, VoForm,
     VoThresholdMeasure,
 };
 pub use currents_cfg::{

@@ -126,6 +126,11 @@ pub struct QpDump {
     /// clarabel reaches the same x to its tolerance.
     #[serde(default)]
     pub unconstrained: bool,
+    /// True when the dual active-set method solved it and clarabel was not called
+    /// (`controller.qp_solver = "dual-active-set"`; `iterations` counts its active-set
+    /// changes).
+    #[serde(default)]
+    pub active_set: bool,
 }
 
 impl QpDump {
@@ -171,14 +176,15 @@ impl QpSolver {
                 },
             })
             .collect();
-        let (solution, status, iterations, unconstrained) = match outcome {
+        let (solution, status, iterations, unconstrained, active_set) = match outcome {
             Ok(s) => (
                 Some(s.x.clone()),
                 s.status.to_string(),
                 s.iterations,
                 s.unconstrained,
+                s.active_set,
             ),
-            Err(e) => (None, e.clone(), 0, false),
+            Err(e) => (None, e.clone(), 0, false, false),
         };
         QpDump {
             form: qp.form,
@@ -198,6 +204,7 @@ impl QpSolver {
             status,
             iterations,
             unconstrained,
+            active_set,
         }
     }
 }

@@ -21,11 +21,13 @@
 //! This module holds the problem's types and layout; `assembly` builds both forms, `solver`
 //! wraps clarabel and `dump` writes a step's QP as JSON ([`QpDump`]).
 
+mod active_set;
 mod assembly;
 mod dump;
 mod solver;
 mod unconstrained;
 
+pub use active_set::{dual_active_set, ActiveSetSolution, ActiveSetStatus};
 pub use dump::{ConeDump, CscDump, QpDump, SettingsDump};
 pub use solver::{QpSolution, QpSolver, SolverOptions};
 

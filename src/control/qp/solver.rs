@@ -42,6 +42,10 @@ pub struct QpSolution {
     /// True when the exact unconstrained optimum answered and clarabel was not called
     /// (`QpProblem::unconstrained_optimum`; status `Solved`, 0 iterations).
     pub unconstrained: bool,
+    /// True when the dual active-set method solved it and clarabel was not called
+    /// (`controller.qp_solver = "dual-active-set"`; status `Solved`, `iterations` its
+    /// active-set changes).
+    pub active_set: bool,
 }
 
 impl QpSolution {
@@ -211,6 +215,7 @@ impl QpSolver {
             solve_us,
             reused,
             unconstrained: false,
+            active_set: false,
         })
     }
 }
