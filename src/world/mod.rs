@@ -86,6 +86,80 @@ pub const ALL_PAIRS_MAX: usize = 64;
 /// clearance (centre distance minus both avoidance radii) is within this range, so contacts,
 /// near misses and every clearance up to it are measured exactly, at O(n log n) per step.
 pub const PAIR_RANGE_M: f64 = 1.0;
+/// Skin of the near-pair candidate list, m: the BVH is built over each body's near-pair box grown
+/// by this, and its overlapping pairs are kept until some body's box leaves its grown one (a
+/// Verlet list). Every step then tests only those candidates against the current boxes, which
+/// finds exactly the pairs a fresh BVH would, at a rebuild every few dozen physics steps.
+const PAIR_SKIN_M: f32 = 0.2;
+
+/// The near-pair candidates of a large world (see [`PAIR_SKIN_M`]).
+#[derive(Debug, Clone, Default)]
+struct PairCandidates {
+    /// Each robot's near-pair box grown by the skin, at the last rebuild.
+    robot_boxes: Vec<Aabb>,
+    /// Each obstacle's, likewise.
+    obstacle_boxes: Vec<Aabb>,
+    /// Robot–robot pairs (a < b) whose grown boxes overlap, sorted.
+    robot_pairs: Vec<BodyPair>,
+    /// Robot–obstacle pairs whose grown boxes overlap, sorted.
+    obstacle_pairs: Vec<BodyPair>,
+    /// Rebuilds so far.
+    builds: u64,
+}
+
+/// Inclusive overlap of two boxes, as parry's BVH tests it.
+fn boxes_overlap(a: &Aabb, b: &Aabb) -> bool {
+    a.mins.cmple(b.maxs).all() && a.maxs.cmpge(b.mins).all()
+}
+
+/// `inner` lies within `outer` (inclusive).
+fn box_within(inner: &Aabb, outer: &Aabb) -> bool {
+    outer.mins.cmple(inner.mins).all() && inner.maxs.cmple(outer.maxs).all()
+}
+
+impl PairCandidates {
+    /// True while every current box lies within its grown one: then every overlapping pair of
+    /// current boxes is a candidate.
+    fn covers(&self, robot_boxes: &[Aabb], obstacle_boxes: &[Aabb]) -> bool {
+        self.robot_boxes.len() == robot_boxes.len()
+            && self.obstacle_boxes.len() == obstacle_boxes.len()
+            && robot_boxes
+                .iter()
+                .zip(&self.robot_boxes)
+                .chain(obstacle_boxes.iter().zip(&self.obstacle_boxes))
+                .all(|(b, grown)| box_within(b, grown))
+    }
+
+    /// Candidates for the current boxes: their overlapping pairs after growing each by the skin.
+    fn build(robot_boxes: &[Aabb], obstacle_boxes: &[Aabb], builds: u64) -> Self {
+        let grow = |b: &Aabb| b.loosened(PAIR_SKIN_M);
+        let robot_grown: Vec<Aabb> = robot_boxes.iter().map(grow).collect();
+        let obstacle_grown: Vec<Aabb> = obstacle_boxes.iter().map(grow).collect();
+        let robot_tree = Bvh::from_leaves(BvhBuildStrategy::Binned, &robot_grown);
+        let obstacle_tree = Bvh::from_leaves(BvhBuildStrategy::Binned, &obstacle_grown);
+        let mut robot_pairs = Vec::new();
+        let mut obstacle_pairs = Vec::new();
+        for (i, b) in robot_grown.iter().enumerate() {
+            robot_pairs.extend(
+                robot_tree
+                    .intersect_aabb(b)
+                    .map(|j| j as usize)
+                    .filter(|j| *j > i)
+                    .map(|j| (i, j)),
+            );
+            obstacle_pairs.extend(obstacle_tree.intersect_aabb(b).map(|j| (i, j as usize)));
+        }
+        robot_pairs.sort_unstable();
+        obstacle_pairs.sort_unstable();
+        Self {
+            robot_boxes: robot_grown,
+            obstacle_boxes: obstacle_grown,
+            robot_pairs,
+            obstacle_pairs,
+            builds,
+        }
+    }
+}
 /// Names of the pool's walls, by the wall index used in [`PairSample::b`] for
 /// [`PairKind::RobotWall`].
 pub const WALL_NAMES: [&str; 5] = ["floor", "west", "east", "south", "north"];
@@ -206,6 +280,8 @@ pub struct World {
     obstacles: Vec<ObstacleBody>,
     walls: Vec<Wall>,
     samples: Vec<PairSample>,
+    /// Near-pair candidates of a large world (a cache: it never changes what is measured).
+    candidates: PairCandidates,
 }
 
 impl Clone for World {
@@ -235,6 +311,7 @@ impl Clone for World {
             obstacles: self.obstacles.clone(),
             walls: self.walls.clone(),
             samples: self.samples.clone(),
+            candidates: self.candidates.clone(),
         }
     }
 }
@@ -347,6 +424,7 @@ impl World {
             obstacles,
             walls,
             samples: Vec::new(),
+            candidates: PairCandidates::default(),
         };
         // Colliders' world poses are synchronised by the pipeline; a collision-only pass makes
         // the first samples valid before any step.
@@ -541,16 +619,11 @@ impl World {
     }
 
     /// The robot–robot (a < b) and robot–obstacle pairs to measure this step, each list sorted:
-    /// all of them in a small world, else those whose near-pair boxes overlap (parry's BVH).
-    fn pairs_to_measure(&self) -> (Vec<BodyPair>, Vec<BodyPair>) {
-        let (n, m) = (self.robots.len(), self.obstacles.len());
-        if !self.measures_near_pairs_only() {
-            let rr = (0..n)
-                .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
-                .collect();
-            let ro = (0..n).flat_map(|i| (0..m).map(move |j| (i, j))).collect();
-            return (rr, ro);
-        }
+    /// all of them in a small world, else those whose near-pair boxes overlap (parry's BVH, over
+    /// the candidates of [`PairCandidates`]).
+    /// Each robot's and obstacle's near-pair box: its collider's box merged with its avoidance
+    /// ball, grown by half of [`PAIR_RANGE_M`].
+    fn near_pair_boxes(&self) -> (Vec<Aabb>, Vec<Aabb>) {
         let cols = &self.phys.colliders;
         let grown = |c: ColliderHandle, avoidance_radius_m: f64| {
             cols.get(c).map_or(Aabb::new_invalid(), |k| {
@@ -563,32 +636,47 @@ impl World {
                     .loosened(0.5 * PAIR_RANGE_M as f32)
             })
         };
-        let robot_boxes: Vec<Aabb> = self
+        let robot_boxes = self
             .robots
             .iter()
             .map(|r| grown(r.collider, r.avoidance_radius_m))
             .collect();
-        let obstacle_boxes: Vec<Aabb> = self
+        let obstacle_boxes = self
             .obstacles
             .iter()
             .map(|o| grown(o.collider, o.avoidance_radius_m))
             .collect();
-        let robot_tree = Bvh::from_leaves(BvhBuildStrategy::Binned, &robot_boxes);
-        let obstacle_tree = Bvh::from_leaves(BvhBuildStrategy::Binned, &obstacle_boxes);
-        let mut rr = Vec::new();
-        let mut ro = Vec::new();
-        for (i, b) in robot_boxes.iter().enumerate() {
-            rr.extend(
-                robot_tree
-                    .intersect_aabb(b)
-                    .map(|j| j as usize)
-                    .filter(|j| *j > i)
-                    .map(|j| (i, j)),
-            );
-            ro.extend(obstacle_tree.intersect_aabb(b).map(|j| (i, j as usize)));
+        (robot_boxes, obstacle_boxes)
+    }
+
+    fn pairs_to_measure(&mut self) -> (Vec<BodyPair>, Vec<BodyPair>) {
+        let (n, m) = (self.robots.len(), self.obstacles.len());
+        if !self.measures_near_pairs_only() {
+            let rr = (0..n)
+                .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                .collect();
+            let ro = (0..n).flat_map(|i| (0..m).map(move |j| (i, j))).collect();
+            return (rr, ro);
         }
-        rr.sort_unstable();
-        ro.sort_unstable();
+        let (robot_boxes, obstacle_boxes) = self.near_pair_boxes();
+        if !self.candidates.covers(&robot_boxes, &obstacle_boxes) {
+            let builds = self.candidates.builds + 1;
+            self.candidates = PairCandidates::build(&robot_boxes, &obstacle_boxes, builds);
+        }
+        // The pairs whose current boxes overlap: exactly those a BVH of the current boxes finds.
+        let c = &self.candidates;
+        let rr = c
+            .robot_pairs
+            .iter()
+            .copied()
+            .filter(|&(i, j)| boxes_overlap(&robot_boxes[i], &robot_boxes[j]))
+            .collect();
+        let ro = c
+            .obstacle_pairs
+            .iter()
+            .copied()
+            .filter(|&(i, j)| boxes_overlap(&robot_boxes[i], &obstacle_boxes[j]))
+            .collect();
         (rr, ro)
     }
 
@@ -649,6 +737,7 @@ impl World {
     }
 
     fn measure_pairs(&mut self) {
+        let (robot_pairs, obstacle_pairs) = self.pairs_to_measure();
         self.samples.clear();
         let n = self.robots.len();
         let cols = &self.phys.colliders;
@@ -689,7 +778,6 @@ impl World {
                 .unwrap_or(0.0)
         };
         let mut samples = std::mem::take(&mut self.samples);
-        let (robot_pairs, obstacle_pairs) = self.pairs_to_measure();
         for (i, j) in robot_pairs {
             let (ci, cj) = (self.robots[i].collider, self.robots[j].collider);
             let d = (centre(ci) - centre(cj)).norm();
@@ -775,6 +863,62 @@ mod tests {
             "{}",
             st.yaw_rate_radps
         );
+    }
+
+    #[test]
+    fn near_pair_candidates_find_exactly_the_overlapping_boxes() {
+        // 12 robots (66 pairs > ALL_PAIRS_MAX) on a 0.6 m grid pushed about, and two obstacles
+        // sweeping through them: every step, the cached candidates give exactly the pairs whose
+        // boxes overlap now (all pairs tested), with the cache both kept and rebuilt.
+        let mut text = String::from(
+            "name = \"t\"\nduration_s = 10.0\npool = { kind = \"open\" }\n\
+             [[obstacles]]\nradius_m = 0.1\npath = { start_m = [-2.0, 0.3, -0.5], end_m = [4.0, 0.3, -0.5], speed_mps = 0.6 }\n\
+             [[obstacles]]\nradius_m = 0.2\nshape = \"cylinder\"\npath = { start_m = [1.0, -3.0, -0.5], end_m = [1.0, 4.0, -0.5], speed_mps = 0.4 }\n",
+        );
+        for k in 0..12 {
+            let (x, y) = ((k % 4) as f64 * 0.6, (k / 4) as f64 * 0.6);
+            text.push_str(&format!("[[robots]]\nstart_m = [{x}, {y}, -0.5]\n"));
+        }
+        let s = model(&text);
+        let mut w = World::new(&s);
+        assert!(w.measures_near_pairs_only());
+        let mut state = 3u64;
+        let mut draw = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let (mut seen_rr, mut seen_ro) = (0, 0);
+        for k in 0..1500 {
+            let t = k as f64 * 0.005;
+            let wrenches: Vec<_> = (0..12)
+                .map(|_| (Vector3::new(3.0 * draw(), 3.0 * draw(), 0.0), 0.0))
+                .collect();
+            w.step(t, t + 0.005, &wrenches, &[]);
+            let (rb, ob) = w.near_pair_boxes();
+            let mut rr = Vec::new();
+            let mut ro = Vec::new();
+            for i in 0..rb.len() {
+                for j in i + 1..rb.len() {
+                    if boxes_overlap(&rb[i], &rb[j]) {
+                        rr.push((i, j));
+                    }
+                }
+                for (j, o) in ob.iter().enumerate() {
+                    if boxes_overlap(&rb[i], o) {
+                        ro.push((i, j));
+                    }
+                }
+            }
+            seen_rr += rr.len();
+            seen_ro += ro.len();
+            assert_eq!(w.pairs_to_measure(), (rr, ro), "step {k}");
+        }
+        assert!(seen_rr > 0 && seen_ro > 0, "{seen_rr} {seen_ro}");
+        let builds = w.candidates.builds;
+        // 1500 steps × 2 calls: rebuilt now and then, kept most of the time.
+        assert!(builds > 3 && builds < 1500, "{builds} rebuilds");
     }
 
     #[test]
