@@ -120,6 +120,56 @@ pub struct MpcStepInfo {
     pub iterations: u32,
 }
 
+/// What a row of the condensed QP bounds, so that the active rows of one step can be found
+/// again in the next one's problem (where cones come and go and rows shift).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RowKey {
+    /// A Δτ or τ bound row (same index every step).
+    Bound(usize),
+    /// The VO row of neighbour `neighbour`'s cone on horizon step `step` (0-based).
+    Vo { neighbour: usize, step: usize },
+    /// ε ≥ 0.
+    Slack,
+}
+
+impl RowKey {
+    /// The key of row `row` of the condensed `qp` built from `vo_rows`, one per neighbour of
+    /// `cones_of`.
+    fn of(row: usize, qp: &QpProblem, vo_rows: &[VoRow], cones_of: &[usize]) -> Option<Self> {
+        let bounds = 4 * qp.dims * qp.nc;
+        if row < bounds {
+            return Some(RowKey::Bound(row));
+        }
+        let mut r = bounds;
+        for (row_set, &neighbour) in vo_rows.iter().zip(cones_of) {
+            if let Some(&step) = row_set.steps.get(row - r) {
+                return Some(RowKey::Vo { neighbour, step });
+            }
+            r += row_set.steps.len();
+        }
+        (row == r).then_some(RowKey::Slack)
+    }
+
+    /// This key's row in the condensed `qp` built from `vo_rows` (`None`: no such row now).
+    fn row(&self, qp: &QpProblem, vo_rows: &[VoRow], cones_of: &[usize]) -> Option<usize> {
+        let bounds = 4 * qp.dims * qp.nc;
+        match *self {
+            RowKey::Bound(i) => (i < bounds).then_some(i),
+            RowKey::Slack => Some(bounds + qp.vo_rows),
+            RowKey::Vo { neighbour, step } => {
+                let mut r = bounds;
+                for (row_set, &nb) in vo_rows.iter().zip(cones_of) {
+                    if nb == neighbour {
+                        return row_set.steps.binary_search(&step).ok().map(|s| r + s);
+                    }
+                    r += row_set.steps.len();
+                }
+                None
+            }
+        }
+    }
+}
+
 /// An MPC-family controller of one robot.
 #[derive(Debug, Clone)]
 pub struct MpcController {
@@ -133,8 +183,9 @@ pub struct MpcController {
     solver: QpSolver,
     qp: QpProblem,
     last_outcome: Option<Result<QpSolution, String>>,
-    /// The rows the last dual active-set solve ended with: tried first by the next one.
-    active_set_hint: Vec<usize>,
+    /// The rows the last dual active-set solve ended with, by what they bound: tried first by
+    /// the next one.
+    active_set_hint: Vec<RowKey>,
     plan_tau_n: Vec<Vector3<f64>>,
     plan_cursor: usize,
     rng: ChaCha8Rng,
@@ -417,7 +468,7 @@ impl MpcController {
 
     /// Assemble and solve the step's QP: first the exact unconstrained shortcut (when
     /// enabled; `control::qp`'s `unconstrained_optimum`), then clarabel in the configured form.
-    fn solve_qp(&mut self, spec: &QpSpec<'_>) -> Result<QpSolution, String> {
+    fn solve_qp(&mut self, spec: &QpSpec<'_>, cones_of: &[usize]) -> Result<QpSolution, String> {
         let vo_rows: usize = spec.vo_rows.iter().map(|r| r.steps.len()).sum();
         let active_set = self.cfg.qp_solver == QpSolverKind::DualActiveSet;
         // Validation keeps `dual-active-set` off the sparse form.
@@ -428,7 +479,9 @@ impl MpcController {
         };
         let mut assembled = None;
         let mut tried_us = 0.0;
-        if self.cfg.qp_unconstrained_first {
+        // The dual active-set method starts from the unconstrained minimiser itself (one change,
+        // ε ≥ 0, when no other row binds): no separate try.
+        if self.cfg.qp_unconstrained_first && !active_set {
             self.qp.assemble(QpForm::Condensed, spec);
             assembled = Some(QpForm::Condensed);
             // Timed as clarabel's solves are: without the assembly.
@@ -455,14 +508,21 @@ impl MpcController {
             let started = Instant::now();
             // A safety net only: the active set changes a few times per bound or cone.
             let max_changes = 10 * (self.qp.b.len() + self.qp.q.len()) as u32;
-            let solved = self
-                .qp
-                .solve_dual_active_set(max_changes, &self.active_set_hint);
+            let hint: Vec<usize> = self
+                .active_set_hint
+                .iter()
+                .filter_map(|k| k.row(&self.qp, spec.vo_rows, cones_of))
+                .collect();
+            let solved = self.qp.solve_dual_active_set(max_changes, &hint);
             tried_us += started.elapsed().as_secs_f64() * 1e6;
             match solved {
                 Some(s) if s.status == ActiveSetStatus::Solved => {
                     self.stats.active_set += 1;
-                    self.active_set_hint.clone_from(&s.active_rows);
+                    self.active_set_hint = s
+                        .active_rows
+                        .iter()
+                        .filter_map(|&r| RowKey::of(r, &self.qp, spec.vo_rows, cones_of))
+                        .collect();
                     return Ok(QpSolution {
                         status: SolverStatus::Solved,
                         x: s.x,
@@ -689,7 +749,8 @@ impl Controller for MpcController {
             vo_rows: &vo_rows,
         };
         self.stats.solves += 1;
-        let outcome = self.solve_qp(&spec);
+        let cones_of: Vec<usize> = active.iter().map(|a| a.neighbour).collect();
+        let outcome = self.solve_qp(&spec, &cones_of);
         let solve_us = outcome.as_ref().ok().map(|s| s.solve_us);
         let mut info = MpcStepInfo {
             weights_pm2: Vector3::new(q[0], q[1], q[2]),

@@ -268,7 +268,8 @@ pub struct ControllerConfig {
     /// `control::qp`'s `unconstrained_optimum`). false hands every QP to clarabel.
     pub qp_unconstrained_first: bool,
     /// MPC: the QP's solver: `clarabel` (default) or `dual-active-set` (exact, condensed form
-    /// only, clarabel when it fails; several times faster on a crowd's many-row QPs).
+    /// only, clarabel when it fails; several times faster on a crowd's many-row QPs). The
+    /// latter starts from the unconstrained minimiser, so `qp_unconstrained_first` is moot.
     pub qp_solver: QpSolverKind,
     /// MPC: clarabel's iteration limit, count (200); 1 forces a fallback (for tests).
     pub solver_max_iter: u32,
