@@ -74,12 +74,14 @@ tau_s = 5.0
 
 # MOAC-AMPC with the crowd settings (README, "Swarms"): a VO slack 100x dearer than the
 # default, and a reference that never leads the robot by more than 0.5 m, so that a robot held
-# up in the crowd cannot buy its way through a neighbour with the slack.
+# up in the crowd cannot buy its way through a neighbour with the slack. The QPs go to the
+# exact dual active-set solver: a crowd's QP has ~260 rows, a handful binding.
 [controller]
 kind = "moac-ampc"
 slack_quadratic_s2pm2 = 1e6
 slack_linear_spm = 1e5
 reference_lead_max_m = 0.5
+qp_solver = "dual-active-set"
 
 [sensing]
 mode = "truth"
