@@ -1112,6 +1112,84 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
 }
 
 #[test]
+fn a_dual_active_set_answer_is_the_optimum_clarabel_reaches() {
+    // `crossing_10` (the dual active-set solver, the family's setting) at a step where four
+    // cones are posed and the method changed its active set eight times: clarabel re-solving
+    // the dumped QP reaches the same objective to its gap tolerance, never a lower one, and the
+    // dumped answer satisfies every row.
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus};
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let e = run(
+        &out,
+        "scenarios/scale/crossing_10.toml",
+        &[
+            "--no-plots",
+            "--set",
+            "duration_s=26",
+            "--dump-qp",
+            "robot-1:250",
+        ],
+    );
+    assert_eq!(e.code, Some(0), "{}", e.stderr);
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("qp_robot-1_250.json")).unwrap())
+            .unwrap();
+    assert_eq!(d["active_set"], true);
+    assert_eq!(d["status"], "Solved");
+    assert!(d["n_vo"].as_u64().unwrap() >= 2, "{}", d["n_vo"]);
+    assert!(
+        d["iterations"].as_u64().unwrap() >= 3,
+        "{}",
+        d["iterations"]
+    );
+    let x: Vec<f64> = d["solution"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let (p, q, a, b, cones) = crate::cli::qp_problem(&d);
+    let objective = |p: &CscMatrix<f64>, x: &[f64]| {
+        let mut v = 0.0;
+        for c in 0..p.n {
+            for k in p.colptr[c]..p.colptr[c + 1] {
+                let r = p.rowval[k];
+                let t = p.nzval[k] * x[r] * x[c];
+                v += if r == c { 0.5 * t } else { t };
+            }
+        }
+        v + q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+    };
+    let mut ax = vec![0.0; b.len()];
+    for c in 0..a.n {
+        for k in a.colptr[c]..a.colptr[c + 1] {
+            ax[a.rowval[k]] += a.nzval[k] * x[c];
+        }
+    }
+    for (i, (l, r)) in ax.iter().zip(&b).enumerate() {
+        assert!(*l <= r + 1e-8 * (1.0 + r.abs()), "row {i}: {l} > {r}");
+    }
+    let settings = DefaultSettings::<f64> {
+        verbose: false,
+        ..DefaultSettings::default()
+    };
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
+    solver.solve();
+    assert_eq!(solver.solution.status, SolverStatus::Solved);
+    let (ours, theirs) = (objective(&p, &x), objective(&p, &solver.solution.x));
+    assert!(
+        ours <= theirs + 1e-9 * (1.0 + theirs.abs()),
+        "{ours} > {theirs}"
+    );
+    assert!(
+        theirs - ours <= 1e-6 * (1.0 + theirs.abs()),
+        "{ours} ≪ {theirs}"
+    );
+}
+
+#[test]
 fn plot_of_a_missing_folder_exits_2_as_bad_input() {
     let e = capped(&["plot", "/nonexistent/shoal-run"]);
     e.assert_no_crash("plot");
