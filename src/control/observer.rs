@@ -304,7 +304,9 @@ impl NeighbourFilter {
         // The gain and covariance update depend on the covariance only, and every filter starts
         // from the same one and sees the same F, Q, R: compute them once per distinct
         // covariance (bit for bit) instead of once per neighbour and axis.
-        let mut cached: Option<(Matrix2<f64>, Option<(Matrix2<f64>, Matrix2<f64>)>)> = None;
+        // (covariance before, its (gain, covariance after) when S is invertible)
+        type GainFor = (Matrix2<f64>, Option<(Matrix2<f64>, Matrix2<f64>)>);
+        let mut cached: Option<GainFor> = None;
         let mut gain = |cov: &Matrix2<f64>| match &cached {
             Some((c, out)) if c == cov => *out,
             _ => {

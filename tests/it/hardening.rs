@@ -1163,9 +1163,9 @@ fn a_dual_active_set_answer_is_the_optimum_clarabel_reaches() {
         v + q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
     };
     let mut ax = vec![0.0; b.len()];
-    for c in 0..a.n {
+    for (c, xc) in x.iter().enumerate() {
         for k in a.colptr[c]..a.colptr[c + 1] {
-            ax[a.rowval[k]] += a.nzval[k] * x[c];
+            ax[a.rowval[k]] += a.nzval[k] * xc;
         }
     }
     for (i, (l, r)) in ax.iter().zip(&b).enumerate() {
