@@ -22,8 +22,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{QpForm, QpProblem};
-use clarabel::solver::SupportedConeT;
+use super::QpProblem;
 
 /// How a dual active-set solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,27 +64,17 @@ impl QpProblem {
         max_iter: u32,
         hint: &[usize],
     ) -> Option<ActiveSetSolution> {
-        if self.form != QpForm::Condensed
-            || !self
-                .cones
-                .iter()
-                .all(|c| matches!(c, SupportedConeT::NonnegativeConeT(_)))
+        let n = self.q.len();
+        let m = self.b.len();
+        if !self.is_condensed_inequalities()
+            || self.p.n != n
+            || self.p.m != n
+            || self.a.n != n
+            || self.a.m != m
         {
             return None;
         }
-        let n = self.q.len();
-        let m = self.b.len();
-        if self.p.n != n || self.p.m != n || self.a.n != n || self.a.m != m {
-            return None;
-        }
-        let mut p = DMatrix::<f64>::zeros(n, n);
-        for c in 0..n {
-            for k in self.p.colptr[c]..self.p.colptr[c + 1] {
-                let (r, v) = (self.p.rowval[k], self.p.nzval[k]);
-                p[(r, c)] = v;
-                p[(c, r)] = v;
-            }
-        }
+        let p = self.dense_p();
         let mut a = DMatrix::<f64>::zeros(m, n);
         for c in 0..n {
             for k in self.a.colptr[c]..self.a.colptr[c + 1] {
@@ -393,7 +382,7 @@ mod tests {
     /// The condensed MPC problem with several cones at once, against clarabel.
     #[test]
     fn mpc_problems_with_many_cones_match_clarabel() {
-        use super::super::{QpBounds, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow};
+        use super::super::{QpBounds, QpForm, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow};
         use crate::control::model::{ModelParams, Prediction};
         use nalgebra::Vector3;
         let mut state = 11u64;
@@ -455,20 +444,9 @@ mod tests {
             assert_eq!(s.status, ActiveSetStatus::Solved, "case {case}");
             let c = QpSolver::new(SolverOptions::default()).solve(&qp).unwrap();
             assert!(c.is_usable());
-            let obj = |x: &[f64]| {
-                let mut v = 0.0;
-                for col in 0..qp.p.n {
-                    for k in qp.p.colptr[col]..qp.p.colptr[col + 1] {
-                        let r = qp.p.rowval[k];
-                        let t = qp.p.nzval[k] * x[r] * x[col];
-                        v += if r == col { 0.5 * t } else { t };
-                    }
-                }
-                v + qp.q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
-            };
             // The exact optimum costs no more than clarabel's answer, which is within its gap
             // tolerance (1e-6 relative: with the 1e5 slack price Δτ may differ by ~1e-3 N).
-            let (os, oc) = (obj(&s.x), obj(&c.x));
+            let (os, oc) = (qp.objective(&s.x), qp.objective(&c.x));
             assert!(
                 os <= oc + 1e-9 * (1.0 + oc.abs()),
                 "case {case}: {os} > {oc}"

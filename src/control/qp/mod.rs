@@ -203,6 +203,46 @@ impl QpProblem {
         self.q.len().saturating_sub(1)
     }
 
+    /// True for a condensed problem whose rows are all Ax ≤ b (one kind of cone): the layout the
+    /// unconstrained shortcut and the dual active-set method take.
+    fn is_condensed_inequalities(&self) -> bool {
+        self.form == QpForm::Condensed
+            && self
+                .cones
+                .iter()
+                .all(|c| matches!(c, SupportedConeT::NonnegativeConeT(_)))
+    }
+
+    /// P, dense and symmetric, from its upper triangle.
+    fn dense_p(&self) -> nalgebra::DMatrix<f64> {
+        let n = self.p.n;
+        let mut p = nalgebra::DMatrix::<f64>::zeros(n, n);
+        for c in 0..n {
+            for k in self.p.colptr[c]..self.p.colptr[c + 1] {
+                let (r, v) = (self.p.rowval[k], self.p.nzval[k]);
+                if r < n {
+                    p[(r, c)] = v;
+                    p[(c, r)] = v;
+                }
+            }
+        }
+        p
+    }
+
+    /// The objective ½xᵀPx + qᵀx (P given by its upper triangle).
+    #[cfg(test)]
+    fn objective(&self, x: &[f64]) -> f64 {
+        let mut v = 0.0;
+        for c in 0..self.p.n {
+            for k in self.p.colptr[c]..self.p.colptr[c + 1] {
+                let r = self.p.rowval[k];
+                let term = self.p.nzval[k] * x[r] * x[c];
+                v += if r == c { 0.5 * term } else { term };
+            }
+        }
+        v + self.q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+    }
+
     /// True when every entry of P, q, A, b is finite.
     pub fn is_finite(&self) -> bool {
         self.p.nzval.iter().all(|v| v.is_finite())
@@ -312,19 +352,6 @@ mod tests {
         (pred, rp, rv)
     }
 
-    /// The objective ½xᵀPx + qᵀx with P given by its upper triangle.
-    fn objective(qp: &QpProblem, x: &[f64]) -> f64 {
-        let mut v = 0.0;
-        for c in 0..qp.p.n {
-            for k in qp.p.colptr[c]..qp.p.colptr[c + 1] {
-                let r = qp.p.rowval[k];
-                let term = qp.p.nzval[k] * x[r] * x[c];
-                v += if r == c { 0.5 * term } else { term };
-            }
-        }
-        v + qp.q.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
-    }
-
     /// The true cost J of a Δτ plan through the model (no constant dropped).
     fn true_cost(
         pred: &Prediction,
@@ -405,7 +432,7 @@ mod tests {
                 let mut solver = QpSolver::new(SolverOptions::default());
                 let sol = solver.solve(&qp).unwrap();
                 assert!(sol.is_usable(), "{form:?}: {:?}", sol.status);
-                assert!(objective(&qp, &sol.x).is_finite());
+                assert!(qp.objective(&sol.x).is_finite());
                 let plan = qp.plan(&sol.x);
                 let mut tau = last;
                 for d in &plan.dtau_n {

@@ -10,8 +10,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{QpForm, QpProblem};
-use clarabel::solver::SupportedConeT;
+use super::QpProblem;
 
 impl QpProblem {
     /// The optimum of this condensed problem when the minimiser of its cost with ε = 0 and no
@@ -33,12 +32,7 @@ impl QpProblem {
     /// The minimiser of this condensed problem's cost with ε = 0 and no inequality row, feasible
     /// or not; `None` as for [`Self::unconstrained_optimum`].
     fn unconstrained_optimum_x(&self) -> Option<Vec<f64>> {
-        if self.form != QpForm::Condensed
-            || !self
-                .cones
-                .iter()
-                .all(|c| matches!(c, SupportedConeT::NonnegativeConeT(_)))
-        {
+        if !self.is_condensed_inequalities() {
             return None;
         }
         let n = self.q.len();
@@ -77,7 +71,7 @@ impl QpProblem {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{QpBounds, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow};
+    use super::super::{QpBounds, QpForm, QpSolver, QpSpec, QpWeights, SolverOptions, VoRow};
     use super::*;
     use crate::control::model::{ModelParams, Prediction};
     use nalgebra::Vector3;
