@@ -74,13 +74,16 @@ tau_s = 5.0
 
 # MOAC-AMPC with the crowd settings (README, "Swarms"): a VO slack 100x dearer than the
 # default, and a reference that never leads the robot by more than 0.5 m, so that a robot held
-# up in the crowd cannot buy its way through a neighbour with the slack. The QPs go to the
-# exact dual active-set solver: a crowd's QP has ~260 rows, a handful binding.
+# up in the crowd cannot buy its way through a neighbour with the slack. Cones from 1.6 m of
+# clearance (the default 1.2): over seeds 0..9 the 100-robot files touched on 12 of 40 cases
+# instead of 16. The QPs go to the exact dual active-set solver: a crowd's QP has ~260 rows, a
+# handful binding.
 [controller]
 kind = "moac-ampc"
 slack_quadratic_s2pm2 = 1e6
 slack_linear_spm = 1e5
 reference_lead_max_m = 0.5
+vo_threshold_m = 1.6
 qp_solver = "dual-active-set"
 
 [sensing]
