@@ -140,28 +140,31 @@ pub fn dual_active_set(
     let mut iterations = 0u32;
     let mut ax = DVector::<f64>::zeros(m);
     loop {
-        // (x, active set) => the most violated row p, or the optimum.
+        // (x, active set) => the first violated hinted row, else the most violated row p, or
+        // the optimum.
         ax.gemv(1.0, a, &x, 0.0);
-        let mut worst: Option<(usize, f64)> = None;
-        for i in 0..m {
-            let violation = ax[i] - b[i];
-            if is_active[i] || violation <= FEASIBILITY_TOL * (1.0 + b[i].abs()) {
-                continue;
+        let violated =
+            |i: usize| !is_active[i] && ax[i] - b[i] > FEASIBILITY_TOL * (1.0 + b[i].abs());
+        let hinted = hint.iter().copied().find(|&i| i < m && violated(i));
+        let row = match hinted {
+            Some(i) => i,
+            None => {
+                let mut worst: Option<(usize, f64)> = None;
+                for i in (0..m).filter(|&i| violated(i)) {
+                    if row_norm[i] == 0.0 {
+                        // 0 ≤ b_i fails: nothing can satisfy this row.
+                        return ended(ActiveSetStatus::Infeasible, &x, iterations, &active);
+                    }
+                    let distance = (ax[i] - b[i]) / row_norm[i];
+                    if worst.is_none_or(|(_, w)| distance > w) {
+                        worst = Some((i, distance));
+                    }
+                }
+                match worst {
+                    Some((i, _)) => i,
+                    None => return ended(ActiveSetStatus::Solved, &x, iterations, &active),
+                }
             }
-            if row_norm[i] == 0.0 {
-                // 0 ≤ b_i fails: nothing can satisfy this row.
-                return ended(ActiveSetStatus::Infeasible, &x, iterations, &active);
-            }
-            let distance = violation / row_norm[i];
-            if worst.is_none_or(|(_, w)| distance > w) {
-                worst = Some((i, distance));
-            }
-        }
-        let hinted = hint.iter().copied().find(|&i| {
-            i < m && !is_active[i] && ax[i] - b[i] > FEASIBILITY_TOL * (1.0 + b[i].abs())
-        });
-        let Some(row) = hinted.or(worst.map(|(i, _)| i)) else {
-            return ended(ActiveSetStatus::Solved, &x, iterations, &active);
         };
         // The row as n_pᵀx ≥ b_p with n_p = −a_p, b_p = −b.
         let normal: DVector<f64> = -a.row(row).transpose();
