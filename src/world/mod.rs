@@ -107,16 +107,6 @@ struct PairCandidates {
     builds: u64,
 }
 
-/// Inclusive overlap of two boxes, as parry's BVH tests it.
-fn boxes_overlap(a: &Aabb, b: &Aabb) -> bool {
-    a.mins.cmple(b.maxs).all() && a.maxs.cmpge(b.mins).all()
-}
-
-/// `inner` lies within `outer` (inclusive).
-fn box_within(inner: &Aabb, outer: &Aabb) -> bool {
-    outer.mins.cmple(inner.mins).all() && inner.maxs.cmple(outer.maxs).all()
-}
-
 impl PairCandidates {
     /// True while every current box lies within its grown one: then every overlapping pair of
     /// current boxes is a candidate.
@@ -127,7 +117,7 @@ impl PairCandidates {
                 .iter()
                 .zip(&self.robot_boxes)
                 .chain(obstacle_boxes.iter().zip(&self.obstacle_boxes))
-                .all(|(b, grown)| box_within(b, grown))
+                .all(|(b, grown)| grown.contains(b))
     }
 
     /// Candidates for the current boxes: their overlapping pairs after growing each by the skin.
@@ -669,13 +659,13 @@ impl World {
             .robot_pairs
             .iter()
             .copied()
-            .filter(|&(i, j)| boxes_overlap(&robot_boxes[i], &robot_boxes[j]))
+            .filter(|&(i, j)| robot_boxes[i].intersects(&robot_boxes[j]))
             .collect();
         let ro = c
             .obstacle_pairs
             .iter()
             .copied()
-            .filter(|&(i, j)| boxes_overlap(&robot_boxes[i], &obstacle_boxes[j]))
+            .filter(|&(i, j)| robot_boxes[i].intersects(&obstacle_boxes[j]))
             .collect();
         (rr, ro)
     }
@@ -901,12 +891,12 @@ mod tests {
             let mut ro = Vec::new();
             for i in 0..rb.len() {
                 for j in i + 1..rb.len() {
-                    if boxes_overlap(&rb[i], &rb[j]) {
+                    if rb[i].intersects(&rb[j]) {
                         rr.push((i, j));
                     }
                 }
                 for (j, o) in ob.iter().enumerate() {
-                    if boxes_overlap(&rb[i], o) {
+                    if rb[i].intersects(o) {
                         ro.push((i, j));
                     }
                 }
