@@ -432,20 +432,8 @@ pub fn to_row(
     form: VoForm,
     stride: usize,
 ) -> VoRow {
-    let mut rows = to_rows(
-        std::slice::from_ref(plane),
-        prediction,
-        bounds,
-        authority,
-        form,
-        stride,
-    );
-    rows.pop().unwrap_or(VoRow {
-        normal: plane.normal,
-        bound_mps: Vec::new(),
-        incremental: form == VoForm::Incremental,
-        steps: Vec::new(),
-    })
+    let reach = RobotReach::new(prediction, bounds, stride);
+    reach.row(plane, prediction, authority, form)
 }
 
 /// [`to_row`] for each of `planes`, in order: the reachable velocities and the posed steps,
@@ -461,79 +449,103 @@ pub fn to_rows(
     if planes.is_empty() {
         return Vec::new();
     }
-    let np = prediction.np();
-    let reachable: Vec<(Vec<f64>, Vec<f64>)> = prediction
-        .axes
-        .iter()
-        .enumerate()
-        .map(|(a, ax)| {
-            ax.reachable_velocity(
-                bounds.dtau_min_n[a],
-                bounds.dtau_max_n[a],
-                bounds.tau_min_n[a],
-                bounds.tau_max_n[a],
-            )
-        })
-        .collect();
-    let all_steps = vo_steps(np, prediction.nc(), stride);
-    let mut free = vec![0.0; np];
-    let mut reach = vec![0.0; np];
-    // The lowest n·v_{k+j} any input within the bounds reaches.
-    let mut floor = vec![0.0; np];
+    let reach = RobotReach::new(prediction, bounds, stride);
     planes
         .iter()
-        .map(|plane| {
-            free.iter_mut().for_each(|v| *v = 0.0);
-            reach.iter_mut().for_each(|v| *v = 0.0);
-            floor.iter_mut().for_each(|v| *v = 0.0);
-            let mut now = 0.0;
-            for (a, (ax, (lo, hi))) in prediction.axes.iter().zip(&reachable).enumerate() {
-                let n_a = plane.normal[a];
-                now += n_a * ax.initial.velocity_mps;
-                for j in 0..np {
-                    free[j] += n_a * ax.free_velocity_mps[j];
-                    reach[j] += n_a * if n_a >= 0.0 { hi[j] } else { lo[j] };
-                    floor[j] += n_a * if n_a >= 0.0 { lo[j] } else { hi[j] };
-                }
-            }
-            let capped = |j: usize, bound: f64| {
-                let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
-                bound.min(demand)
-            };
-            let (bound_mps, incremental): (Vec<f64>, bool) = match form {
-                VoForm::Absolute => ((0..np).map(|j| capped(j, plane.bound_mps)).collect(), false),
-                VoForm::Incremental => (
-                    (0..np)
-                        .map(|j| {
-                            if j == 0 {
-                                capped(0, plane.bound_mps.max(now))
-                            } else {
-                                0.0
-                            }
-                        })
-                        .collect(),
-                    true,
-                ),
-            };
-            let steps = if incremental {
-                all_steps.clone()
-            } else {
-                // A row every input within the bounds satisfies is redundant: leaving it out
-                // changes neither the feasible set nor the optimum, and saves the solver a row.
-                all_steps
-                    .iter()
-                    .copied()
-                    .filter(|&j| floor[j] < bound_mps[j])
-                    .collect()
-            };
-            VoRow {
-                normal: plane.normal,
-                bound_mps,
-                incremental,
-                steps,
-            }
-        })
+        .map(|plane| reach.row(plane, prediction, authority, form))
         .collect()
+}
+
+/// What [`to_row`] needs of the robot, whatever the plane: each axis's lowest and highest
+/// velocity within the bounds over the horizon, and the posed steps.
+struct RobotReach {
+    /// (lowest, highest) v_{k+j} per planned axis, m/s.
+    velocity_mps: Vec<(Vec<f64>, Vec<f64>)>,
+    /// The posed steps before pruning ([`vo_steps`]).
+    steps: Vec<usize>,
+}
+
+impl RobotReach {
+    fn new(prediction: &Prediction, bounds: &QpBounds, stride: usize) -> Self {
+        let velocity_mps = prediction
+            .axes
+            .iter()
+            .enumerate()
+            .map(|(a, ax)| {
+                ax.reachable_velocity(
+                    bounds.dtau_min_n[a],
+                    bounds.dtau_max_n[a],
+                    bounds.tau_min_n[a],
+                    bounds.tau_max_n[a],
+                )
+            })
+            .collect();
+        Self {
+            velocity_mps,
+            steps: vo_steps(prediction.np(), prediction.nc(), stride),
+        }
+    }
+
+    /// The soft row of `plane` (see [`to_row`]).
+    fn row(
+        &self,
+        plane: &HalfPlane,
+        prediction: &Prediction,
+        authority: f64,
+        form: VoForm,
+    ) -> VoRow {
+        let np = prediction.np();
+        let mut free = vec![0.0; np];
+        let mut reach = vec![0.0; np];
+        // The lowest n·v_{k+j} any input within the bounds reaches.
+        let mut floor = vec![0.0; np];
+        let mut now = 0.0;
+        for (a, (ax, (lo, hi))) in prediction.axes.iter().zip(&self.velocity_mps).enumerate() {
+            let n_a = plane.normal[a];
+            now += n_a * ax.initial.velocity_mps;
+            for j in 0..np {
+                free[j] += n_a * ax.free_velocity_mps[j];
+                reach[j] += n_a * if n_a >= 0.0 { hi[j] } else { lo[j] };
+                floor[j] += n_a * if n_a >= 0.0 { lo[j] } else { hi[j] };
+            }
+        }
+        let capped = |j: usize, bound: f64| {
+            let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
+            bound.min(demand)
+        };
+        let (bound_mps, incremental): (Vec<f64>, bool) = match form {
+            VoForm::Absolute => ((0..np).map(|j| capped(j, plane.bound_mps)).collect(), false),
+            VoForm::Incremental => (
+                (0..np)
+                    .map(|j| {
+                        if j == 0 {
+                            capped(0, plane.bound_mps.max(now))
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect(),
+                true,
+            ),
+        };
+        let steps = if incremental {
+            self.steps.clone()
+        } else {
+            // A row every input within the bounds satisfies is redundant: leaving it out changes
+            // neither the feasible set nor the optimum, and saves the solver a row.
+            self.steps
+                .iter()
+                .copied()
+                .filter(|&j| floor[j] < bound_mps[j])
+                .collect()
+        };
+        VoRow {
+            normal: plane.normal,
+            bound_mps,
+            incremental,
+            steps,
+        }
+    }
 }
 
 #[cfg(test)]
