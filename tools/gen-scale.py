@@ -77,13 +77,19 @@ tau_s = 5.0
 # up in the crowd cannot buy its way through a neighbour with the slack. Cones from 1.6 m of
 # clearance (the default 1.2): over seeds 0..9 the 100-robot files touched on 12 of 40 cases
 # instead of 16. The QPs go to the exact dual active-set solver: a crowd's QP has ~260 rows, a
-# handful binding.
+# handful binding. Within a neighbour's radius the escape grows with the depth over 4 s (a robot
+# just inside two neighbours' radii on opposite sides is not asked to leave both at 0.05 m/s,
+# which bought the shared slack and loosened the obstacle rows by as much), and an obstacle's
+# rows give way by half the slack (robots dodge too, obstacles do not): over seeds 0..9
+# `circle_100` and `formations_100` went from 7 and 5 touching seeds to none.
 [controller]
 kind = "moac-ampc"
 slack_quadratic_s2pm2 = 1e6
 slack_linear_spm = 1e5
 reference_lead_max_m = 0.5
 vo_threshold_m = 1.6
+vo_inside_escape_ramp_s = 4.0
+vo_obstacle_slack_weight = 0.5
 qp_solver = "dual-active-set"
 
 [sensing]

@@ -401,6 +401,7 @@ impl MpcController {
         active: &[ActiveVo],
     ) -> (Vec<HalfPlane>, Option<Vector3<f64>>) {
         let esc = self.cfg.vo_inside_escape_mps;
+        let ramp_s = self.cfg.vo_inside_escape_ramp_s;
         let bias = self.cfg.vo_starboard_bias;
         let nearest = |a: &ActiveVo| {
             let mut v_rel = v_now - a.velocity_mps;
@@ -417,7 +418,11 @@ impl MpcController {
                     v_rel -= 2.0 * across * s;
                 }
             }
-            a.geometry.nearest_half_plane(&v_rel, &a.velocity_mps, esc)
+            a.geometry.nearest_half_plane(
+                &v_rel,
+                &a.velocity_mps,
+                a.geometry.inside_escape_mps(esc, ramp_s),
+            )
         };
         if self.variant != MpcVariant::RsAmpc {
             return (active.iter().map(nearest).collect(), None);
@@ -726,7 +731,7 @@ impl Controller for MpcController {
                     }
                 }
             }
-            let rows: Vec<VoRow> = vo::to_rows(
+            let mut rows: Vec<VoRow> = vo::to_rows(
                 &planes,
                 &pred,
                 &self.bounds,
@@ -734,6 +739,12 @@ impl Controller for MpcController {
                 self.cfg.vo_form,
                 self.cfg.vo_row_stride,
             );
+            // Obstacles do not dodge: their rows give way to the slack last.
+            for (row, a) in rows.iter_mut().zip(&active) {
+                if neighbours.get(a.neighbour).is_some_and(|n| !n.is_robot) {
+                    row.slack_weight = self.cfg.vo_obstacle_slack_weight;
+                }
+            }
             (active, rows, escape, avoiding)
         } else {
             (Vec::new(), Vec::new(), None, false)

@@ -15,7 +15,8 @@
 //! circular and n is the normal of its tangent plane along b. When v_rel lies on the axis the
 //! side is starboard (to the right of the axis seen from above, as COLREGs' head-on rule).
 //! When d ≤ r the robot is already inside: the half-plane demands a relative speed
-//! `inside_escape_mps` straight away from the neighbour.
+//! `inside_escape_mps` straight away from the neighbour (or, with a ramp, the depth r − d over
+//! the ramp's time, up to that: [`VoGeometry::inside_escape_mps`]).
 //!
 //! The bound is demanded on every predicted velocity v_{k+j}, j = 1..=Np (eq 30–32; with
 //! `controller.vo_row_stride` > 1 on the steps [`super::qp::vo_steps`] picks), but never
@@ -240,6 +241,21 @@ impl VoCone {
 }
 
 impl VoGeometry {
+    /// The escape speed demanded from inside: `inside_escape_mps`, or with `ramp_s` > 0 the
+    /// depth within r over `ramp_s`, (r − d)/ramp_s, up to it (a robot just inside two
+    /// neighbours' radii on opposite sides then is not asked to leave both at full speed); for a
+    /// cone `inside_escape_mps` (which a cone's half-plane does not read).
+    pub fn inside_escape_mps(&self, inside_escape_mps: f64, ramp_s: f64) -> f64 {
+        match self {
+            VoGeometry::Inside {
+                distance_m,
+                radius_m,
+                ..
+            } if ramp_s > 0.0 => inside_escape_mps.min((radius_m - distance_m) / ramp_s),
+            _ => inside_escape_mps,
+        }
+    }
+
     /// True when the relative velocity `v_rel` is not acceptable: inside the cone, or (when
     /// already within r) moving away slower than `inside_escape_mps`.
     pub fn is_violated_by(&self, v_rel: &Vector3<f64>, inside_escape_mps: f64) -> bool {
@@ -544,6 +560,7 @@ impl RobotReach {
             bound_mps,
             incremental,
             steps,
+            slack_weight: 1.0,
         }
     }
 }
@@ -564,6 +581,21 @@ mod tests {
             max_neighbours: 0,
             reach: None,
         }
+    }
+
+    #[test]
+    fn the_inside_escape_grows_with_the_depth_over_the_ramp() {
+        let g = geometry(&Vector3::new(0.6, 0.0, 0.0), 0.65);
+        assert!(matches!(g, VoGeometry::Inside { .. }));
+        // 0.05 m deep over 4 s: 0.0125 m/s; without a ramp the whole 0.05 m/s.
+        assert!((g.inside_escape_mps(0.05, 4.0) - 0.0125).abs() < 1e-12);
+        assert_eq!(g.inside_escape_mps(0.05, 0.0), 0.05);
+        // Deep inside the ramp is capped at the escape speed.
+        let deep = geometry(&Vector3::new(0.3, 0.0, 0.0), 0.65);
+        assert_eq!(deep.inside_escape_mps(0.05, 4.0), 0.05);
+        // A cone is not inside anything.
+        let cone = geometry(&Vector3::new(2.0, 0.0, 0.0), 0.65);
+        assert_eq!(cone.inside_escape_mps(0.05, 4.0), 0.05);
     }
 
     #[test]

@@ -222,6 +222,10 @@ pub struct ControllerConfig {
     pub vo_time_horizon_s: f64,
     /// MOAC: relative speed away from a neighbour demanded when already within r, m/s (0.05).
     pub vo_inside_escape_mps: f64,
+    /// MOAC: with a value > 0, the escape demanded from within r grows with the depth, as
+    /// (r − d)/`vo_inside_escape_ramp_s`, up to `vo_inside_escape_mps`, s (0, the default: the
+    /// full escape at once).
+    pub vo_inside_escape_ramp_s: f64,
     /// MOAC: fraction of the velocity change the Δτ/τ bounds allow by each predicted step that
     /// the VO rows may demand, dimensionless in (0, 1] (0.8); keeps the rows reachable so that the
     /// one slack ε is not spent on the first steps (see `control::mpc`).
@@ -231,6 +235,12 @@ pub struct ControllerConfig {
     /// taking the other half). The half-plane n·v ≥ β becomes n·v ≥ n·v_now + share·(β − n·v_now).
     /// Obstacles do not reciprocate: their cones always take the whole change.
     pub vo_robot_share: f64,
+    /// MOAC: how much of the shared slack ε an obstacle's VO row gives way by, in (0, 1] (1, the
+    /// paper's eq 13: every row n·v ≥ β − ε; w: n·v ≥ β − w·ε). Robot rows always give the whole
+    /// ε. Below 1 a robot squeezed between neighbours and an obstacle buys its slack from the
+    /// robots, which dodge too, before the obstacle, which does not: loosening an obstacle row by
+    /// δ costs (δ/w)² in Λε².
+    pub vo_obstacle_slack_weight: f64,
     /// MOAC: pass on the right. A relative velocity inside a cone and within this fraction of
     /// the cone's half-angle α of its axis on the port side escapes by the starboard leg
     /// instead of the nearest one, in [0, 1] (0, the paper: always the nearest leg).
@@ -320,8 +330,10 @@ impl Default for ControllerConfig {
             vo_form: VoForm::Absolute,
             vo_time_horizon_s: 10.0,
             vo_inside_escape_mps: 0.05,
+            vo_inside_escape_ramp_s: 0.0,
             vo_escape_authority: 0.8,
             vo_robot_share: 1.0,
+            vo_obstacle_slack_weight: 1.0,
             vo_starboard_bias: 0.0,
             vo_max_neighbours: 0,
             vo_reach_s: 0.0,
@@ -386,6 +398,7 @@ impl ControllerConfig {
             ("vo_margin_m", self.vo_margin_m),
             ("vo_time_horizon_s", self.vo_time_horizon_s),
             ("vo_inside_escape_mps", self.vo_inside_escape_mps),
+            ("vo_inside_escape_ramp_s", self.vo_inside_escape_ramp_s),
             ("observer_accel_sigma_mps2", self.observer_accel_sigma_mps2),
             (
                 "observer_disturbance_sigma_n_per_sqrt_s",
@@ -468,6 +481,15 @@ impl ControllerConfig {
                 format!(
                     "expected 0 < vo_robot_share ≤ 1, got {}",
                     self.vo_robot_share
+                ),
+            );
+        }
+        if !(self.vo_obstacle_slack_weight > 0.0 && self.vo_obstacle_slack_weight <= 1.0) {
+            push(
+                "vo_obstacle_slack_weight",
+                format!(
+                    "expected 0 < vo_obstacle_slack_weight ≤ 1, got {}",
+                    self.vo_obstacle_slack_weight
                 ),
             );
         }
@@ -560,6 +582,7 @@ mod tests {
             vo_escape_authority: 1.5,
             vo_row_stride: 0,
             vo_robot_share: 0.0,
+            vo_obstacle_slack_weight: 0.0,
             vo_starboard_bias: f64::NAN,
             qp_solver: QpSolverKind::DualActiveSet,
             qp_form: QpForm::Sparse,
@@ -575,12 +598,13 @@ mod tests {
             "controller.vo_escape_authority",
             "controller.vo_row_stride",
             "controller.vo_robot_share",
+            "controller.vo_obstacle_slack_weight",
             "controller.vo_starboard_bias",
             "controller.qp_solver",
         ] {
             assert!(paths.contains(&p), "{p} missing from {paths:?}");
         }
-        assert_eq!(out.len(), 8, "{out:?}");
+        assert_eq!(out.len(), 9, "{out:?}");
     }
 
     #[test]

@@ -458,6 +458,86 @@ fn rs_ampc_is_deterministic_per_seed() {
     assert_ne!(a, c);
 }
 
+/// How far the QP of one MOAC step lets the obstacle's row give (the most any posed step falls
+/// short of its bound on the planned velocities), and the slack ε, for a robot moving at
+/// 0.05 m/s towards a ball coming at 0.04 m/s, 0.55 m ahead, and just inside two still robots'
+/// radii, 0.6 m to each side (combined radius 0.65 m).
+fn squeezed_robot_step(cfg: &ControllerConfig) -> (f64, f64) {
+    let robot = RobotEstimate {
+        position_m: Vector3::zeros(),
+        velocity_mps: Vector3::new(0.0, 0.05, 0.0),
+        yaw_rad: 0.0,
+        yaw_rate_radps: 0.0,
+    };
+    let body = |x: f64, y: f64, vy: f64, r: f64, is_robot: bool| BodyEstimate {
+        position_m: Vector3::new(x, y, 0.0),
+        velocity_mps: Vector3::new(0.0, vy, 0.0),
+        avoidance_radius_m: r,
+        is_robot,
+    };
+    let neighbours = [
+        body(-0.6, 0.0, 0.0, 0.3, true),
+        body(0.6, 0.0, 0.0, 0.3, true),
+        body(0.0, 0.55, -0.04, 0.15, false),
+    ];
+    let reference = line_reference(
+        Vector3::zeros(),
+        Vector3::new(0.0, 0.1, 0.0),
+        0.0,
+        100.0,
+        cfg.np,
+    );
+    let mut ctl = MpcController::new(cfg, MpcVariant::MoacAmpc, 0);
+    let out = ctl.step(&input(
+        0.0,
+        &robot,
+        &reference,
+        &neighbours,
+        Vector3::zeros(),
+    ));
+    assert_eq!(out.status, ControlStatus::Ok);
+    let info = ctl.last_step().expect("a step");
+    let k = info
+        .active_neighbours
+        .iter()
+        .position(|&n| n == 2)
+        .expect("the ball's cone is active");
+    let row = &info.vo_rows[k];
+    let give = row
+        .steps
+        .iter()
+        .map(|&j| row.bound_mps[j] - row.normal.dot(&info.predicted_velocity_mps[j]))
+        .fold(0.0, f64::max);
+    (give, info.slack_mps)
+}
+
+/// Regression, named after what broke: in the 100-robot formations and circle swap (12 of 20
+/// seeds touching) a robot just inside two neighbours' radii on opposite sides was asked to leave
+/// both at `vo_inside_escape_mps`, which no velocity does; the one shared slack ε paid for it, and
+/// the obstacle's row gave way by as much: the robot drifted into the ball ahead. With the escape
+/// ramped by depth and the obstacle's rows giving half the slack, the ball's row holds.
+#[test]
+fn a_robot_squeezed_between_two_neighbours_keeps_the_slack_off_the_obstacle_row() {
+    let paper = cfg(ControllerKind::MoacAmpc);
+    let (give_paper, slack_paper) = squeezed_robot_step(&paper);
+    // The two inside rows conflict by 2 × 0.05 m/s: ε ≈ 0.05, and the ball's row gives it all.
+    assert!(slack_paper > 0.04, "ε {slack_paper}");
+    assert!(give_paper > 0.04, "the ball's row gave {give_paper}");
+    let crowd = ControllerConfig {
+        vo_inside_escape_ramp_s: 4.0,
+        vo_obstacle_slack_weight: 0.5,
+        ..paper
+    };
+    let (give, slack) = squeezed_robot_step(&crowd);
+    // 0.05 m deep over 4 s: each inside row asks 0.0125 m/s; the ball's row gives half of ε.
+    assert!(slack < 0.02, "ε {slack}");
+    assert!(
+        give <= 0.5 * slack + 1e-6,
+        "the ball's row gave {give} of ε {slack}"
+    );
+    assert!(give < 0.25 * give_paper, "{give} vs {give_paper}");
+}
+
 // ---------------------------------------------------------------- fallbacks
 
 fn one_step(

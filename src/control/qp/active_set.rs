@@ -428,6 +428,7 @@ mod tests {
                         bound_mps: vec![0.15 * lcg(&mut state); np],
                         incremental: false,
                         steps: (0..np).collect(),
+                        slack_weight: 1.0,
                     }
                 })
                 .collect();

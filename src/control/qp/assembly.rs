@@ -29,11 +29,16 @@ impl<'a> CscBuilder<'a> {
     fn end_column(&mut self) {
         self.m.colptr.push(self.m.rowval.len());
     }
-    /// The slack column ε: −1 in each of the `vo_rows` VO rows from `vo_row0` and in its own
-    /// bound row `eps_row` (the same in both assemblies).
-    fn slack_column(&mut self, vo_row0: usize, vo_rows: usize, eps_row: usize) {
-        for r in 0..vo_rows {
-            self.push(vo_row0 + r, -1.0);
+    /// The slack column ε: −w in each row of each VO half-plane (w its
+    /// [`super::VoRow::slack_weight`]), from `vo_row0`, and −1 in its own bound row `eps_row`
+    /// (the same in both assemblies).
+    fn slack_column(&mut self, vo_row0: usize, rows: &[super::VoRow], eps_row: usize) {
+        let mut r = vo_row0;
+        for row in rows {
+            for _ in &row.steps {
+                self.push(r, -row.slack_weight);
+                r += 1;
+            }
         }
         self.push(eps_row, -1.0);
         self.end_column();
@@ -159,7 +164,7 @@ impl QpProblem {
                     ab.end_column();
                 }
             }
-            ab.slack_column(r4, vo_rows, r5);
+            ab.slack_column(r4, spec.vo_rows, r5);
         }
 
         // b.
@@ -307,7 +312,7 @@ impl QpProblem {
                     ab.end_column();
                 }
             }
-            ab.slack_column(v0, vo_rows, r_eps);
+            ab.slack_column(v0, spec.vo_rows, r_eps);
         }
 
         // b.

@@ -67,6 +67,9 @@ pub struct VoRow {
     /// The horizon steps the half-plane is posed on, 0-based (index j − 1 of v_{k+j}),
     /// increasing, within 0..Np: one QP row each.
     pub steps: Vec<usize>,
+    /// How much of ε each of its rows gives way by, in (0, 1]: n·v ≥ β − w·ε (1: eq 13's one
+    /// shared slack).
+    pub slack_weight: f64,
 }
 
 /// The horizon steps (0-based, as [`VoRow::steps`]) a VO half-plane is posed on with row stride
@@ -386,14 +389,15 @@ mod tests {
 
     #[test]
     fn both_forms_agree_and_respect_bounds() {
-        for (dims, np, nc, stride, incremental) in [
-            (2, 20, 10, 1, false),
-            (3, 12, 12, 1, false),
-            (2, 8, 3, 1, false),
-            (2, 20, 5, 4, false),
-            (2, 20, 5, 3, true),
-            (2, 20, 2, 6, false),
-            (3, 12, 4, 5, true),
+        // The last field: the rows' slack weight (n·v ≥ β − w·ε).
+        for (dims, np, nc, stride, incremental, slack_weight) in [
+            (2, 20, 10, 1, false, 1.0),
+            (3, 12, 12, 1, false, 1.0),
+            (2, 8, 3, 1, false, 0.4),
+            (2, 20, 5, 4, false, 1.0),
+            (2, 20, 5, 3, true, 0.4),
+            (2, 20, 2, 6, false, 1.0),
+            (3, 12, 4, 5, true, 0.5),
         ] {
             let (pred, rp, rv) = setup(dims, np, nc);
             let vo = vec![
@@ -402,12 +406,14 @@ mod tests {
                     bound_mps: vec![0.03; np],
                     incremental,
                     steps: vo_steps(np, nc, stride),
+                    slack_weight,
                 },
                 VoRow {
                     normal: Vector3::new(-0.8, -0.6, 0.0),
                     bound_mps: vec![-0.05; np],
                     incremental,
                     steps: vo_steps(np, nc, stride),
+                    slack_weight,
                 },
             ];
             let w = weights();
@@ -463,8 +469,8 @@ mod tests {
                         };
                         let lhs = nv(row, j) - prev;
                         assert!(
-                            lhs >= row.bound_mps[j] - plan.slack_mps - 1e-6,
-                            "{form:?} stride {stride} step {j}: {lhs} < {} − {}",
+                            lhs >= row.bound_mps[j] - slack_weight * plan.slack_mps - 1e-6,
+                            "{form:?} stride {stride} step {j}: {lhs} < {} − {slack_weight}·{}",
                             row.bound_mps[j],
                             plan.slack_mps
                         );

@@ -133,6 +133,7 @@ mod tests {
             bound_mps: vec![bound_mps; 20],
             incremental: false,
             steps: (0..20).collect(),
+            slack_weight: 1.0,
         }
     }
 
