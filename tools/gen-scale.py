@@ -101,6 +101,13 @@ collision_free = true
 """
 
 
+# The circle alone passes on the right: with everyone bound through the centre at once the
+# symmetric crowd jams there (over seeds 0..9 without it: contact-free, but on seed 0 the median
+# robot ended 13 m from its goal); keeping to starboard turns the jam into a vortex. The head-on
+# crossings and formations touch with it (28 of 90 cases over seeds 0..9), so they do not.
+CIRCLE_PASSING = "# The circle passes on the right (tools/gen-scale.py says why).\nvo_starboard_bias = 1.0\n"
+
+
 def wandering(n_obs, centre, half_w, half_h):
     """n_obs slow balls bouncing along y across a box about `centre`, spread along x."""
     out = []
@@ -184,7 +191,10 @@ def main():
             head, body, obs = make(n)
             name = head.split('name = "')[1].split('"')[0]
             with open(os.path.join(OUT, name + ".toml"), "w") as f:
-                f.write(head + "".join(body) + "".join(obs) + TAIL)
+                tail = TAIL
+                if make is circle:
+                    tail = tail.replace('qp_solver = "dual-active-set"\n', 'qp_solver = "dual-active-set"\n' + CIRCLE_PASSING)
+                f.write(head + "".join(body) + "".join(obs) + tail)
 
 
 if __name__ == "__main__":
