@@ -1113,8 +1113,8 @@ fn qp_dump_settings_hold_every_clarabel_setting_and_re_solve_the_same() {
 
 #[test]
 fn a_dual_active_set_answer_is_the_optimum_clarabel_reaches() {
-    // `crossing_10` (the dual active-set solver, the family's setting) at a step where four
-    // cones are posed and the method changed its active set eight times: clarabel re-solving
+    // `crossing_10` (the dual active-set solver, the family's setting) at a step where six
+    // cones are posed and the method changed its active set 31 times: clarabel re-solving
     // the dumped QP reaches the same objective to its gap tolerance, never a lower one, and the
     // dumped answer satisfies every row.
     use clarabel::algebra::CscMatrix;
@@ -1127,20 +1127,20 @@ fn a_dual_active_set_answer_is_the_optimum_clarabel_reaches() {
         &[
             "--no-plots",
             "--set",
-            "duration_s=26",
+            "duration_s=21",
             "--dump-qp",
-            "robot-1:250",
+            "robot-1:205",
         ],
     );
     assert_eq!(e.code, Some(0), "{}", e.stderr);
     let d: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("qp_robot-1_250.json")).unwrap())
+        serde_json::from_str(&std::fs::read_to_string(out.join("qp_robot-1_205.json")).unwrap())
             .unwrap();
     assert_eq!(d["active_set"], true);
     assert_eq!(d["status"], "Solved");
-    assert!(d["n_vo"].as_u64().unwrap() >= 2, "{}", d["n_vo"]);
+    assert!(d["n_vo"].as_u64().unwrap() >= 4, "{}", d["n_vo"]);
     assert!(
-        d["iterations"].as_u64().unwrap() >= 3,
+        d["iterations"].as_u64().unwrap() >= 10,
         "{}",
         d["iterations"]
     );
