@@ -82,9 +82,11 @@ struct Frame {
 @group(1) @binding(1) var scene_sampler: sampler;
 // fs_post only: the lens map (fs_lens_map's output).
 @group(1) @binding(2) var lens_map: texture_2d<f32>;
-// The frame's draws: the static layer (fs_bake's output) and its depth.
+// The frame's draws: the static layer (fs_bake's output) and its depth, bound as an
+// unfilterable float texture (depth in .r): GLSL has no texelFetch of a depth texture, so a
+// `texture_depth_2d` would not build on GL (llvmpipe).
 @group(2) @binding(0) var layer: texture_2d<f32>;
-@group(2) @binding(1) var layer_depth: texture_depth_2d;
+@group(2) @binding(1) var layer_depth: texture_2d<f32>;
 
 const PART_POOL: u32 = 0u;
 const PART_DRY: u32 = 1u;
@@ -445,7 +447,7 @@ fn fs_water(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
 
 // Hidden where the static layer is nearer.
 fn behind_static(pixel: vec2<f32>, depth: f32) -> bool {
-    return depth >= textureLoad(layer_depth, vec2<i32>(pixel), 0);
+    return depth >= textureLoad(layer_depth, vec2<i32>(pixel), 0).r;
 }
 
 // Robots' legs and pods, obstacle posts.
