@@ -199,6 +199,53 @@ fn json(path: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// Regression, named after what broke: without a Vulkan driver wgpu falls to GL (llvmpipe), and
+/// there the renderer did not build: GLSL has no texel fetch of a depth texture, and GL cannot
+/// render the lens map's `Rg32Float` (the CPU computes it there). With lens distortion, GL's
+/// frame matches Vulkan's (both software rasterizers) and the labels are the same bytes.
+#[test]
+fn gl_renders_a_lens_distorted_frame_like_vulkan() {
+    let lens = [
+        "--count",
+        "1",
+        "--set",
+        "sensing.camera.renderer=\"wgpu\"",
+        "--set",
+        "sensing.camera.lens_k1=-0.12",
+        "--set",
+        "sensing.camera.lens_k2=0.02",
+    ];
+    let mut frames = Vec::new();
+    for (backend, named) in [("gl", "(Gl, "), ("vulkan", "(Vulkan, ")] {
+        let (dir, out) = frames_cli_env(&[("SHOAL_WGPU_BACKEND", backend)], &lens);
+        assert!(
+            out.status.success(),
+            "{backend}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        // The run names the adapter it drew with.
+        let said = String::from_utf8_lossy(&out.stdout);
+        assert!(said.contains(named), "{backend}: {said}");
+        let img = image::open(dir.path().join("images/000000.png"))
+            .unwrap()
+            .to_rgb8();
+        let labels = std::fs::read_to_string(dir.path().join("labels/000000.txt")).unwrap();
+        frames.push((img, labels));
+    }
+    let ((gl, gl_labels), (vk, vk_labels)) = (&frames[0], &frames[1]);
+    assert_eq!(gl_labels, vk_labels);
+    assert_eq!(gl.dimensions(), vk.dimensions());
+    let diff: f64 = gl
+        .as_raw()
+        .iter()
+        .zip(vk.as_raw())
+        .map(|(a, b)| f64::from(a.abs_diff(*b)))
+        .sum::<f64>()
+        / gl.as_raw().len() as f64;
+    println!("GL vs Vulkan: mean |difference| {diff:.3} of 255");
+    assert!(diff < 2.0, "GL vs Vulkan: mean |difference| {diff:.3}");
+}
+
 #[test]
 fn frames_command_writes_images_with_coco_yolo_and_ground_truth() {
     let (dir, out) = frames_cli(&["--count", "3", "--every", "5"]);

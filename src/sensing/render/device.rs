@@ -120,6 +120,9 @@ pub(super) struct Gpu {
     /// Format of the linear-light scene the lens pass resamples: `Rgba16Float` where the adapter
     /// can render to it and filter it, else `Rgba8Unorm`.
     pub linear_format: wgpu::TextureFormat,
+    /// Whether the adapter can render to the lens map's format (not GL): else the map is
+    /// computed on the CPU and uploaded ([`super::textures::lens_map_texels`]).
+    pub lens_map_drawn: bool,
 }
 
 impl Gpu {
@@ -129,12 +132,17 @@ impl Gpu {
         let errors = ErrorSink::install(&device);
         let info = adapter.get_info();
         let linear_format = linear_format(&adapter);
+        let lens_map_drawn = adapter
+            .get_texture_format_features(super::textures::LENS_MAP_FORMAT)
+            .allowed_usages
+            .contains(wgpu::TextureUsages::RENDER_ATTACHMENT);
         Ok(Self {
             info,
             device,
             queue,
             errors,
             linear_format,
+            lens_map_drawn,
         })
     }
 }

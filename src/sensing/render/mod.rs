@@ -136,7 +136,14 @@ impl Renderer {
         let mut water_rng = ChaCha8Rng::seed_from_u64(seed ^ WATER_STREAM);
         let tiles = textures::floor_tiles(&gpu.device, &gpu.queue)?;
         let caustics = textures::caustic_texture(&gpu.device, &gpu.queue, &mut water_rng);
-        let pipelines = Pipelines::new(&gpu.device, config, gpu.linear_format, &tiles, &caustics);
+        let pipelines = Pipelines::new(
+            &gpu.device,
+            config,
+            gpu.linear_format,
+            gpu.lens_map_drawn,
+            &tiles,
+            &caustics,
+        );
         let meshes = MeshBuffers::upload(&gpu.device, &gpu.queue);
         let mut renderer = Self {
             config: config.clone(),
@@ -209,6 +216,27 @@ impl Renderer {
         if rebake {
             self.pipelines
                 .encode_bake(&mut encoder, t, &self.meshes, &self.batches);
+            if let (None, Some(lens)) = (&self.pipelines.lens_map, &t.linear) {
+                // No pipeline draws the lens map on this adapter: upload the CPU's.
+                let texels = textures::lens_map_texels(
+                    width,
+                    height,
+                    camera.focal_px as f32,
+                    [camera.principal_px.x as f32, camera.principal_px.y as f32],
+                    self.config.lens_k1 as f32,
+                    self.config.lens_k2 as f32,
+                );
+                self.queue.write_texture(
+                    lens.map.as_image_copy(),
+                    bytemuck::cast_slice(&texels),
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(8 * width),
+                        rows_per_image: Some(height),
+                    },
+                    lens.map.size(),
+                );
+            }
         }
         self.pipelines
             .encode_frame(&mut encoder, t, &self.meshes, &self.batches);
@@ -244,6 +272,7 @@ impl Renderer {
         }
         let lens = self.pipelines.post.as_ref().map(|_| LensInput {
             format: self.linear_format,
+            map_drawn: self.pipelines.lens_map.is_some(),
             layout: &self.pipelines.post_layout,
             sampler: &self.pipelines.post_sampler,
         });

@@ -31,7 +31,8 @@ pub(super) struct Pipelines {
     pub spheres: wgpu::RenderPipeline,
     /// The lens pass: only with lens distortion.
     pub post: Option<wgpu::RenderPipeline>,
-    /// The lens map (drawn once per pose): only with lens distortion.
+    /// The lens map (drawn once per pose): only with lens distortion, on an adapter that can
+    /// render its format.
     pub lens_map: Option<wgpu::RenderPipeline>,
     /// Bind group 0: the frame uniform, the floor tiles and their sampler, the caustic cells.
     pub frame_bind_group: wgpu::BindGroup,
@@ -100,6 +101,7 @@ impl Pipelines {
         device: &wgpu::Device,
         config: &CameraConfig,
         linear_format: wgpu::TextureFormat,
+        lens_map_drawn: bool,
         tiles: &wgpu::TextureView,
         caustics: &wgpu::TextureView,
     ) -> Self {
@@ -241,7 +243,8 @@ impl Pipelines {
                 &constants,
             )
         });
-        let lens_map = effects.distorts.then(|| {
+        // Where the adapter cannot render the map's format (GL), the CPU computes it.
+        let lens_map = (effects.distorts && lens_map_drawn).then(|| {
             fullscreen_pipeline(
                 device,
                 &module,

@@ -19,6 +19,37 @@ pub(super) const LAYER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16
 /// The lens map: each output pixel's undistorted normalised coordinates (camera.wgsl's
 /// `fs_lens_map`).
 pub(super) const LENS_MAP_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg32Float;
+
+/// The lens map camera.wgsl's `fs_lens_map` draws, computed on the CPU in the same f32
+/// arithmetic (for adapters that cannot render `LENS_MAP_FORMAT`, GL): per pixel, row-major,
+/// the undistorted normalised coordinates (x, y) of its centre, by ten fixed-point steps
+/// x_u = x_d / (1 + k1 r² + k2 r⁴).
+pub(super) fn lens_map_texels(
+    width: u32,
+    height: u32,
+    focal_px: f32,
+    principal_px: [f32; 2],
+    k1: f32,
+    k2: f32,
+) -> Vec<f32> {
+    let mut out = Vec::with_capacity(2 * width as usize * height as usize);
+    for y in 0..height {
+        for x in 0..width {
+            let xd = [
+                (x as f32 + 0.5 - principal_px[0]) / focal_px,
+                (y as f32 + 0.5 - principal_px[1]) / focal_px,
+            ];
+            let mut xu = xd;
+            for _ in 0..10 {
+                let r2 = xu[0] * xu[0] + xu[1] * xu[1];
+                let s = 1.0 + k1 * r2 + k2 * r2 * r2;
+                xu = [xd[0] / s, xd[1] / s];
+            }
+            out.extend_from_slice(&xu);
+        }
+    }
+    out
+}
 const FLOOR_TILES_PNG: &[u8] = include_bytes!("../../../assets/floor_tiles.png");
 /// Size of the caustic cell texture, texels per side.
 const CAUSTIC_TEXELS: usize = 512;
@@ -225,6 +256,8 @@ pub(super) struct Targets {
 /// and the lens pass's bind group (both).
 pub(super) struct LensTargets {
     texture: wgpu::Texture,
+    /// The lens map's texture (written by the CPU where the adapter cannot render it).
+    pub map: wgpu::Texture,
     pub view: wgpu::TextureView,
     pub map_view: wgpu::TextureView,
     pub bind_group: wgpu::BindGroup,
@@ -234,6 +267,8 @@ pub(super) struct LensTargets {
 /// group layout and sampler.
 pub(super) struct LensInput<'a> {
     pub format: wgpu::TextureFormat,
+    /// Whether a pipeline draws the lens map (else the CPU writes it).
+    pub map_drawn: bool,
     pub layout: &'a wgpu::BindGroupLayout,
     pub sampler: &'a wgpu::Sampler,
 }
@@ -315,12 +350,16 @@ impl Targets {
                 U::RENDER_ATTACHMENT | U::TEXTURE_BINDING | U::COPY_DST,
             );
             let view = linear.create_view(&Default::default());
-            let map_view = texture(
+            let map = texture(
                 "lens map",
                 LENS_MAP_FORMAT,
-                U::RENDER_ATTACHMENT | U::TEXTURE_BINDING,
-            )
-            .create_view(&Default::default());
+                if lens.map_drawn {
+                    U::RENDER_ATTACHMENT | U::TEXTURE_BINDING
+                } else {
+                    U::TEXTURE_BINDING | U::COPY_DST
+                },
+            );
+            let map_view = map.create_view(&Default::default());
             let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("linear scene"),
                 layout: lens.layout,
@@ -341,6 +380,7 @@ impl Targets {
             });
             LensTargets {
                 texture: linear,
+                map,
                 view,
                 map_view,
                 bind_group,
