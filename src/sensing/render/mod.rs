@@ -87,6 +87,9 @@ pub struct Renderer {
     targets: Option<Targets>,
     /// What the static layer in `targets` shows: the camera and pool it was drawn for.
     baked: Option<(CameraModel, Option<PoolBounds>)>,
+    /// On an adapter that cannot draw the lens map: the focal length and principal point, px,
+    /// the CPU's map in `targets` was computed for (it does not depend on the pose).
+    lens_map_for: Option<(f64, [f64; 2])>,
     batches: scene::Batches,
     seed: u64,
     drift: HoverDrift,
@@ -156,6 +159,7 @@ impl Renderer {
             meshes,
             targets: None,
             baked: None,
+            lens_map_for: None,
             batches: Default::default(),
             seed,
             drift: HoverDrift::seeded(seed),
@@ -216,8 +220,18 @@ impl Renderer {
         if rebake {
             self.pipelines
                 .encode_bake(&mut encoder, t, &self.meshes, &self.batches);
-            if let (None, Some(lens)) = (&self.pipelines.lens_map, &t.linear) {
-                // No pipeline draws the lens map on this adapter: upload the CPU's.
+            let intrinsics = (
+                camera.focal_px,
+                [camera.principal_px.x, camera.principal_px.y],
+            );
+            if let (None, Some(lens), false) = (
+                &self.pipelines.lens_map,
+                &t.linear,
+                self.lens_map_for == Some(intrinsics),
+            ) {
+                // No pipeline draws the lens map on this adapter: upload the CPU's, once for
+                // these targets and intrinsics.
+                self.lens_map_for = Some(intrinsics);
                 let texels = textures::lens_map_texels(
                     width,
                     height,
@@ -284,6 +298,7 @@ impl Renderer {
             lens,
         ));
         self.baked = None;
+        self.lens_map_for = None;
     }
 
     /// Writes the instances of `scene` (the pool, or the open-water backdrop under `camera`,
