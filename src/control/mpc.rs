@@ -506,7 +506,11 @@ impl MpcController {
                 });
             }
         }
-        if assembled != Some(form) {
+        if active_set {
+            // The active-set method reads the rows' structure: A is written only if clarabel
+            // is needed after all.
+            self.qp.assemble_rows_only(spec);
+        } else if assembled != Some(form) {
             self.qp.assemble(form, spec);
         }
         if active_set {
@@ -541,6 +545,7 @@ impl MpcController {
                 _ => self.stats.active_set_failures += 1,
             }
         }
+        self.qp.ensure_a();
         // The QP's time includes the tries before clarabel.
         self.solver.solve(&self.qp).map(|mut s| {
             s.solve_us += tried_us;
@@ -731,13 +736,16 @@ impl Controller for MpcController {
                     }
                 }
             }
-            let mut rows: Vec<VoRow> = vo::to_rows(
+            // The last step's rows lend their buffers (its info is replaced below).
+            let mut rows: Vec<VoRow> = self.info.take().map(|i| i.vo_rows).unwrap_or_default();
+            vo::to_rows_into(
                 &planes,
                 &pred,
                 &self.bounds,
                 self.cfg.vo_escape_authority,
                 self.cfg.vo_form,
                 self.cfg.vo_row_stride,
+                &mut rows,
             );
             // Obstacles do not dodge: their rows give way to the slack last.
             for (row, a) in rows.iter_mut().zip(&active) {
@@ -869,6 +877,12 @@ impl Controller for MpcController {
         if self.qp.q.is_empty() {
             return None;
         }
-        Some(self.solver.dump(&self.qp, outcome))
+        if self.qp.a_is_written() {
+            Some(self.solver.dump(&self.qp, outcome))
+        } else {
+            let mut qp = self.qp.clone();
+            qp.ensure_a();
+            Some(self.solver.dump(&qp, outcome))
+        }
     }
 }

@@ -448,8 +448,23 @@ pub fn to_row(
     form: VoForm,
     stride: usize,
 ) -> VoRow {
-    let reach = RobotReach::new(prediction, bounds, stride);
-    reach.row(plane, prediction, authority, form)
+    let mut rows = Vec::new();
+    to_rows_into(
+        std::slice::from_ref(plane),
+        prediction,
+        bounds,
+        authority,
+        form,
+        stride,
+        &mut rows,
+    );
+    rows.pop().unwrap_or(VoRow {
+        normal: plane.normal,
+        bound_mps: Vec::new(),
+        incremental: false,
+        steps: Vec::new(),
+        slack_weight: 1.0,
+    })
 }
 
 /// [`to_row`] for each of `planes`, in order: the reachable velocities and the posed steps,
@@ -462,14 +477,49 @@ pub fn to_rows(
     form: VoForm,
     stride: usize,
 ) -> Vec<VoRow> {
+    let mut rows = Vec::new();
+    to_rows_into(
+        planes, prediction, bounds, authority, form, stride, &mut rows,
+    );
+    rows
+}
+
+/// [`to_rows`] into `rows`, reusing the buffers of the rows it holds (a controller hands back
+/// its last step's rows: a crowded robot's ~10 rows a step then allocate nothing).
+pub fn to_rows_into(
+    planes: &[HalfPlane],
+    prediction: &Prediction,
+    bounds: &QpBounds,
+    authority: f64,
+    form: VoForm,
+    stride: usize,
+    rows: &mut Vec<VoRow>,
+) {
+    rows.truncate(planes.len());
     if planes.is_empty() {
-        return Vec::new();
+        return;
     }
     let reach = RobotReach::new(prediction, bounds, stride);
-    planes
-        .iter()
-        .map(|plane| reach.row(plane, prediction, authority, form))
-        .collect()
+    let mut scratch = Vec::new();
+    for (k, plane) in planes.iter().enumerate() {
+        if k == rows.len() {
+            rows.push(VoRow {
+                normal: plane.normal,
+                bound_mps: Vec::new(),
+                incremental: false,
+                steps: Vec::new(),
+                slack_weight: 1.0,
+            });
+        }
+        reach.row_into(
+            plane,
+            prediction,
+            authority,
+            form,
+            &mut scratch,
+            &mut rows[k],
+        );
+    }
 }
 
 /// What [`to_row`] needs of the robot, whatever the plane: each axis's lowest and highest
@@ -502,19 +552,23 @@ impl RobotReach {
         }
     }
 
-    /// The soft row of `plane` (see [`to_row`]).
-    fn row(
+    /// The soft row of `plane` (see [`to_row`]) into `row`, over its buffers.
+    fn row_into(
         &self,
         plane: &HalfPlane,
         prediction: &Prediction,
         authority: f64,
         form: VoForm,
-    ) -> VoRow {
+        scratch: &mut Vec<f64>,
+        row: &mut VoRow,
+    ) {
         let np = prediction.np();
-        let mut free = vec![0.0; np];
-        let mut reach = vec![0.0; np];
-        // The lowest n·v_{k+j} any input within the bounds reaches.
-        let mut floor = vec![0.0; np];
+        // n·v_free,j, the highest and (`floor`) the lowest n·v_{k+j} any input within the
+        // bounds reaches, in one buffer reused over the planes.
+        scratch.clear();
+        scratch.resize(3 * np, 0.0);
+        let (free, rest) = scratch.split_at_mut(np);
+        let (reach, floor) = rest.split_at_mut(np);
         let mut now = 0.0;
         for (a, (ax, (lo, hi))) in prediction.axes.iter().zip(&self.velocity_mps).enumerate() {
             let n_a = plane.normal[a];
@@ -529,38 +583,36 @@ impl RobotReach {
             let demand = free[j] + authority * (reach[j] - free[j]).max(0.0);
             bound.min(demand)
         };
-        let (bound_mps, incremental): (Vec<f64>, bool) = match form {
-            VoForm::Absolute => ((0..np).map(|j| capped(j, plane.bound_mps)).collect(), false),
-            VoForm::Incremental => (
-                (0..np)
-                    .map(|j| {
-                        if j == 0 {
-                            capped(0, plane.bound_mps.max(now))
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect(),
-                true,
-            ),
-        };
-        let steps = if incremental {
-            self.steps.clone()
-        } else {
-            // A row every input within the bounds satisfies is redundant: leaving it out changes
-            // neither the feasible set nor the optimum, and saves the solver a row.
-            self.steps
-                .iter()
-                .copied()
-                .filter(|&j| floor[j] < bound_mps[j])
-                .collect()
-        };
-        VoRow {
-            normal: plane.normal,
-            bound_mps,
-            incremental,
-            steps,
-            slack_weight: 1.0,
+        row.normal = plane.normal;
+        row.slack_weight = 1.0;
+        row.bound_mps.clear();
+        row.steps.clear();
+        match form {
+            VoForm::Absolute => {
+                row.incremental = false;
+                row.bound_mps
+                    .extend((0..np).map(|j| capped(j, plane.bound_mps)));
+                // A row every input within the bounds satisfies is redundant: leaving it out
+                // changes neither the feasible set nor the optimum, and saves the solver a row.
+                let bound_mps = &row.bound_mps;
+                row.steps.extend(
+                    self.steps
+                        .iter()
+                        .copied()
+                        .filter(|&j| floor[j] < bound_mps[j]),
+                );
+            }
+            VoForm::Incremental => {
+                row.incremental = true;
+                row.bound_mps.extend((0..np).map(|j| {
+                    if j == 0 {
+                        capped(0, plane.bound_mps.max(now))
+                    } else {
+                        0.0
+                    }
+                }));
+                row.steps.extend_from_slice(&self.steps);
+            }
         }
     }
 }

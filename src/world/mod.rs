@@ -325,6 +325,12 @@ fn yaw_of(rot: &rapier3d::prelude::Rotation) -> f64 {
 
 /// Surface distance (negative when penetrating) and touching, or `None` if parry cannot answer.
 fn measure(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape) -> Option<(f64, bool)> {
+    // Most measured pairs are apart, and then the distance query alone answers (it is zero
+    // for shapes that touch or overlap, whose depth the contact query gives).
+    let apart = f64::from(query::distance(p1, s1, p2, s2).ok()?.distance);
+    if apart > 0.0 {
+        return Some((apart, apart <= TOUCH_TOLERANCE_M));
+    }
     let intersecting = query::intersection_test(p1, s1, p2, s2).ok()?.intersecting;
     let dist = if intersecting {
         query::contact(p1, s1, p2, s2, 0.0)
@@ -332,7 +338,7 @@ fn measure(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape) -> Option<(f64,
             .flatten()
             .map_or(0.0, |c| f64::from(c.dist).min(0.0))
     } else {
-        f64::from(query::distance(p1, s1, p2, s2).ok()?.distance)
+        apart
     };
     Some((dist, intersecting || dist <= TOUCH_TOLERANCE_M))
 }

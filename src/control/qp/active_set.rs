@@ -22,6 +22,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::rows::Rows;
 use super::QpProblem;
 
 /// How a dual active-set solve ended.
@@ -58,7 +59,8 @@ const DEPENDENCE_TOL: f64 = 1e-12;
 
 impl QpProblem {
     /// Solve this problem with the dual active-set method (see the module doc), when it is
-    /// condensed with every row Ax ≤ b; `None` for any other problem.
+    /// condensed with every row Ax ≤ b; `None` for any other problem. It reads the rows by
+    /// their structure (`rows`), so it needs no CSC matrix A ([`QpProblem::assemble_rows_only`]).
     pub fn solve_dual_active_set(
         &self,
         max_iter: u32,
@@ -69,22 +71,14 @@ impl QpProblem {
         if !self.is_condensed_inequalities()
             || self.p.n != n
             || self.p.m != n
-            || self.a.n != n
-            || self.a.m != m
+            || self.rows.shape() != (m, n)
         {
             return None;
         }
-        let p = self.dense_p();
-        let mut a = DMatrix::<f64>::zeros(m, n);
-        for c in 0..n {
-            for k in self.a.colptr[c]..self.a.colptr[c + 1] {
-                a[(self.a.rowval[k], c)] += self.a.nzval[k];
-            }
-        }
-        Some(dual_active_set(
-            p,
+        Some(solve(
+            self.dense_p(),
             &DVector::from_column_slice(&self.q),
-            &a,
+            &self.rows,
             &DVector::from_column_slice(&self.b),
             max_iter,
             hint,
@@ -105,6 +99,18 @@ pub fn dual_active_set(
     max_iter: u32,
     hint: &[usize],
 ) -> ActiveSetSolution {
+    solve(p, q, a, b, max_iter, hint)
+}
+
+/// [`dual_active_set`] over any [`Rows`] of A.
+fn solve<R: Rows>(
+    p: DMatrix<f64>,
+    q: &DVector<f64>,
+    a: &R,
+    b: &DVector<f64>,
+    max_iter: u32,
+    hint: &[usize],
+) -> ActiveSetSolution {
     let n = q.len();
     let m = b.len();
     let ended = |status, x: &DVector<f64>, iterations, active: &[usize]| ActiveSetSolution {
@@ -113,6 +119,9 @@ pub fn dual_active_set(
         iterations,
         active_rows: active.to_vec(),
     };
+    if a.shape() != (m, n) {
+        return ended(ActiveSetStatus::Infeasible, &DVector::zeros(0), 0, &[]);
+    }
     let Some(chol) = p.cholesky() else {
         return ended(
             ActiveSetStatus::NotPositiveDefinite,
@@ -136,21 +145,46 @@ pub fn dual_active_set(
     let mut active: Vec<usize> = Vec::with_capacity(n);
     let mut u: Vec<f64> = Vec::with_capacity(n);
     let mut is_active = vec![false; m];
-    let row_norm: Vec<f64> = (0..m).map(|i| a.row(i).norm()).collect();
+    // |a_i|, computed when row i is first found violated (NaN until then).
+    let mut row_norm = vec![f64::NAN; m];
     let mut iterations = 0u32;
     let mut ax = DVector::<f64>::zeros(m);
+    let mut scratch = Vec::new();
+    let mut normal = DVector::<f64>::zeros(n);
+    let mut d = DVector::<f64>::zeros(n);
+    let mut z = DVector::<f64>::zeros(n);
+    let mut dual_dir: Vec<f64> = Vec::with_capacity(n);
     loop {
         // (x, active set) => the first violated hinted row, else the most violated row p, or
         // the optimum.
-        ax.gemv(1.0, a, &x, 0.0);
-        let violated =
-            |i: usize| !is_active[i] && ax[i] - b[i] > FEASIBILITY_TOL * (1.0 + b[i].abs());
-        let hinted = hint.iter().copied().find(|&i| i < m && violated(i));
+        let violates = |i: usize, a_i_x: f64| {
+            !is_active[i] && a_i_x - b[i] > FEASIBILITY_TOL * (1.0 + b[i].abs())
+        };
+        // The hinted rows are tested one by one: the product with every row is formed only
+        // once they all hold (a good hint then costs one product, not one per change).
+        let mut hinted = None;
+        for &i in hint {
+            if i < m && !is_active[i] {
+                a.row_into(i, &mut normal);
+                if violates(i, normal.dot(&x)) {
+                    hinted = Some(i);
+                    break;
+                }
+            }
+        }
         let row = match hinted {
             Some(i) => i,
             None => {
+                a.apply(&x, &mut ax, &mut scratch);
                 let mut worst: Option<(usize, f64)> = None;
-                for i in (0..m).filter(|&i| violated(i)) {
+                for i in 0..m {
+                    if !violates(i, ax[i]) {
+                        continue;
+                    }
+                    if row_norm[i].is_nan() {
+                        a.row_into(i, &mut normal);
+                        row_norm[i] = normal.norm();
+                    }
                     if row_norm[i] == 0.0 {
                         // 0 ≤ b_i fails: nothing can satisfy this row.
                         return ended(ActiveSetStatus::Infeasible, &x, iterations, &active);
@@ -167,7 +201,8 @@ pub fn dual_active_set(
             }
         };
         // The row as n_pᵀx ≥ b_p with n_p = −a_p, b_p = −b.
-        let normal: DVector<f64> = -a.row(row).transpose();
+        a.row_into(row, &mut normal);
+        normal.neg_mut();
         let bound = -b[row];
         let mut u_new = 0.0;
         loop {
@@ -177,9 +212,13 @@ pub fn dual_active_set(
             }
             let k = active.len();
             // (J, R, n_p) => primal direction z, dual direction r.
-            let d = j.tr_mul(&normal);
-            let z = j.columns(k, n - k) * d.rows(k, n - k);
-            let dual_dir = back_substitute(&r, &d, k);
+            j.tr_mul_to(&normal, &mut d);
+            if k < n {
+                z.gemv(1.0, &j.columns(k, n - k), &d.rows(k, n - k), 0.0);
+            } else {
+                z.fill(0.0);
+            }
+            back_substitute(&r, &d, k, &mut dual_dir);
             // The partial step: the first active multiplier to reach zero.
             let mut partial: Option<(usize, f64)> = None;
             for (i, (&ui, &ri)) in u.iter().zip(&dual_dir).enumerate() {
@@ -211,7 +250,7 @@ pub fn dual_active_set(
             u_new += t;
             match (full, partial) {
                 (Some(tf), partial) if partial.is_none_or(|(_, tp)| tf <= tp) => {
-                    add_row(&mut j, &mut r, d, k);
+                    add_row(&mut j, &mut r, &mut d, k);
                     active.push(row);
                     u.push(u_new);
                     is_active[row] = true;
@@ -231,9 +270,10 @@ pub fn dual_active_set(
     }
 }
 
-/// R[..k, ..k]⁻¹ d[..k] for the upper-triangular R.
-fn back_substitute(r: &DMatrix<f64>, d: &DVector<f64>, k: usize) -> Vec<f64> {
-    let mut out = vec![0.0; k];
+/// out = R[..k, ..k]⁻¹ d[..k] for the upper-triangular R.
+fn back_substitute(r: &DMatrix<f64>, d: &DVector<f64>, k: usize, out: &mut Vec<f64>) {
+    out.clear();
+    out.resize(k, 0.0);
     for i in (0..k).rev() {
         let mut s = d[i];
         for c in i + 1..k {
@@ -241,7 +281,6 @@ fn back_substitute(r: &DMatrix<f64>, d: &DVector<f64>, k: usize) -> Vec<f64> {
         }
         out[i] = s / r[(i, i)];
     }
-    out
 }
 
 /// Givens rotation (c, s) taking (x, y) to (√(x²+y²), 0).
@@ -261,7 +300,7 @@ fn rotate_columns(j: &mut DMatrix<f64>, c0: usize, c1: usize, c: f64, s: f64) {
 
 /// Make d = Jᵀn_p zero below row k by rotations of J's trailing columns, and append it to R as
 /// column k.
-fn add_row(j: &mut DMatrix<f64>, r: &mut DMatrix<f64>, mut d: DVector<f64>, k: usize) {
+fn add_row(j: &mut DMatrix<f64>, r: &mut DMatrix<f64>, d: &mut DVector<f64>, k: usize) {
     let n = d.len();
     for i in (k + 1..n).rev() {
         if let Some((c, s, h)) = givens(d[i - 1], d[i]) {

@@ -29,14 +29,19 @@ impl<'a> CscBuilder<'a> {
     fn end_column(&mut self) {
         self.m.colptr.push(self.m.rowval.len());
     }
-    /// The slack column ε: −w in each row of each VO half-plane (w its
-    /// [`super::VoRow::slack_weight`]), from `vo_row0`, and −1 in its own bound row `eps_row`
+    /// The slack column ε: −w in each row of each VO half-plane (`rows`: each half-plane's
+    /// row count and [`super::VoRow::slack_weight`] w), from `vo_row0`, and −1 in its own bound row `eps_row`
     /// (the same in both assemblies).
-    fn slack_column(&mut self, vo_row0: usize, rows: &[super::VoRow], eps_row: usize) {
+    fn slack_column(
+        &mut self,
+        vo_row0: usize,
+        rows: impl Iterator<Item = (usize, f64)>,
+        eps_row: usize,
+    ) {
         let mut r = vo_row0;
-        for row in rows {
-            for _ in &row.steps {
-                self.push(r, -row.slack_weight);
+        for (count, slack_weight) in rows {
+            for _ in 0..count {
+                self.push(r, -slack_weight);
                 r += 1;
             }
         }
@@ -48,7 +53,19 @@ impl<'a> CscBuilder<'a> {
 impl QpProblem {
     /// Assemble the QP of `spec` in `form`, reusing this problem's buffers.
     pub fn assemble(&mut self, form: QpForm, spec: &QpSpec<'_>) {
+        self.assemble_with(form, spec, true);
+    }
+
+    /// [`Self::assemble`] in the condensed form, leaving the CSC matrix A to be written from the
+    /// rows' structure only when a caller needs it ([`Self::ensure_a`]): the dual active-set
+    /// method reads the structure.
+    pub(crate) fn assemble_rows_only(&mut self, spec: &QpSpec<'_>) {
+        self.assemble_with(QpForm::Condensed, spec, false);
+    }
+
+    fn assemble_with(&mut self, form: QpForm, spec: &QpSpec<'_>, write_a: bool) {
         let pred = spec.prediction;
+        self.a_stale = false;
         self.dims = pred.dims();
         self.np = pred.np();
         self.nc = pred.nc();
@@ -59,7 +76,7 @@ impl QpProblem {
         self.last_force_n
             .extend(pred.axes.iter().map(|ax| ax.initial.last_force_n));
         match self.form {
-            QpForm::Condensed => self.assemble_condensed(spec),
+            QpForm::Condensed => self.assemble_condensed(spec, write_a),
             QpForm::Sparse | QpForm::Auto => self.assemble_sparse(spec),
         }
     }
@@ -79,7 +96,7 @@ impl QpProblem {
         (p, v)
     }
 
-    fn assemble_condensed(&mut self, spec: &QpSpec<'_>) {
+    fn assemble_condensed(&mut self, spec: &QpSpec<'_>, write_a: bool) {
         let pred = spec.prediction;
         let (dims, np, nc, vo_rows) = (self.dims, self.np, self.nc, self.vo_rows);
         let w = spec.weights;
@@ -130,41 +147,17 @@ impl QpProblem {
         }
         self.q[nu] = w.slack_linear_spm;
 
-        // A.
-        {
-            let mut ab = CscBuilder::start(&mut self.a, m, n);
-            for (a, ax) in pred.axes.iter().enumerate() {
-                for i in 0..nc {
-                    ab.push(a * nc + i, 1.0);
-                    ab.push(r1 + a * nc + i, -1.0);
-                    for k in i..nc {
-                        ab.push(r2 + a * nc + k, 1.0);
-                    }
-                    for k in i..nc {
-                        ab.push(r3 + a * nc + k, -1.0);
-                    }
-                    let mut r = r4;
-                    for row in spec.vo_rows {
-                        for (s, &j) in row.steps.iter().enumerate() {
-                            if j < i {
-                                continue;
-                            }
-                            // Incremental rows subtract the previous posed step's velocity
-                            // (eq 28); Θ_v is zero above its diagonal.
-                            let prev = match s.checked_sub(1).map(|p| row.steps[p]) {
-                                Some(jp) if row.incremental && jp >= i => {
-                                    ax.theta_velocity[(jp, i)]
-                                }
-                                _ => 0.0,
-                            };
-                            ab.push(r + s, -row.normal[a] * (ax.theta_velocity[(j, i)] - prev));
-                        }
-                        r += row.steps.len();
-                    }
-                    ab.end_column();
-                }
-            }
-            ab.slack_column(r4, spec.vo_rows, r5);
+        // A: its structure, and the CSC matrix unless the caller solves from the structure.
+        self.rows.fill(
+            nc,
+            np,
+            pred.axes.iter().map(|ax| &ax.theta_velocity),
+            spec.vo_rows,
+        );
+        if write_a {
+            self.write_condensed_a();
+        } else {
+            self.a_stale = true;
         }
 
         // b.
@@ -203,6 +196,36 @@ impl QpProblem {
 
         self.cones.clear();
         self.cones.push(SupportedConeT::NonnegativeConeT(m));
+    }
+
+    /// Write the CSC matrix A of a condensed problem from its rows' structure, when
+    /// [`Self::assemble_rows_only`] left it out (else nothing to do).
+    pub fn ensure_a(&mut self) {
+        if self.a_stale {
+            self.write_condensed_a();
+        }
+    }
+
+    /// False while A lags the rows' structure ([`Self::assemble_rows_only`]).
+    pub fn a_is_written(&self) -> bool {
+        !self.a_stale
+    }
+
+    fn write_condensed_a(&mut self) {
+        let (dims, nc) = (self.dims, self.nc);
+        let nu = dims * nc;
+        let (m, n) = self.rows.shape();
+        let r4 = 4 * nu;
+        let mut ab = CscBuilder::start(&mut self.a, m, n);
+        for a in 0..dims {
+            for i in 0..nc {
+                self.rows
+                    .write_csc_columns(a, i, r4, |row, v| ab.push(row, v));
+                ab.end_column();
+            }
+        }
+        ab.slack_column(r4, self.rows.slack_weights(), m - 1);
+        self.a_stale = false;
     }
 
     fn assemble_sparse(&mut self, spec: &QpSpec<'_>) {
@@ -312,7 +335,11 @@ impl QpProblem {
                     ab.end_column();
                 }
             }
-            ab.slack_column(v0, spec.vo_rows, r_eps);
+            ab.slack_column(
+                v0,
+                spec.vo_rows.iter().map(|r| (r.steps.len(), r.slack_weight)),
+                r_eps,
+            );
         }
 
         // b.

@@ -18,17 +18,21 @@
 //! [`QpSolver`] keeps the clarabel solver between steps and only overwrites its data when the
 //! sparsity pattern (and cones) are unchanged (presolve is always off so this is allowed).
 //!
-//! This module holds the problem's types and layout; `assembly` builds both forms, `solver`
-//! wraps clarabel and `dump` writes a step's QP as JSON ([`QpDump`]).
+//! This module holds the problem's types and layout; `assembly` builds both forms, `rows` keeps
+//! the condensed rows by their structure (what the dual active-set method in `active_set`
+//! reads, and what the condensed CSC matrix A is written from), `solver` wraps clarabel and
+//! `dump` writes a step's QP as JSON ([`QpDump`]).
 
 mod active_set;
 mod assembly;
 mod dump;
+mod rows;
 mod solver;
 mod unconstrained;
 
 pub use active_set::{dual_active_set, ActiveSetSolution, ActiveSetStatus};
 pub use dump::{ConeDump, CscDump, QpDump, SettingsDump};
+use rows::CondensedRows;
 pub use solver::{QpSolution, QpSolver, SolverOptions};
 
 use clarabel::algebra::CscMatrix;
@@ -164,12 +168,17 @@ pub struct QpProblem {
     pub p: CscMatrix<f64>,
     /// Linear cost q.
     pub q: Vec<f64>,
-    /// Constraint matrix A.
+    /// Constraint matrix A (left unwritten by [`QpProblem::assemble_rows_only`] until
+    /// [`QpProblem::ensure_a`]).
     pub a: CscMatrix<f64>,
     /// Right-hand side b.
     pub b: Vec<f64>,
     /// Cones of the rows of A, in order.
     pub cones: Vec<SupportedConeT<f64>>,
+    /// The condensed form's rows by their structure (the dual active-set method reads these).
+    rows: CondensedRows,
+    /// True while `a` lags `rows` ([`QpProblem::assemble_rows_only`]; [`QpProblem::ensure_a`]).
+    a_stale: bool,
 }
 
 /// The part of a QP solution the controller uses.
@@ -196,6 +205,8 @@ impl Default for QpProblem {
             a: CscMatrix::zeros((0, 0)),
             b: Vec::new(),
             cones: Vec::new(),
+            rows: CondensedRows::default(),
+            a_stale: false,
         }
     }
 }
@@ -248,7 +259,8 @@ impl QpProblem {
 
     /// True when every entry of P, q, A, b is finite.
     pub fn is_finite(&self) -> bool {
-        self.p.nzval.iter().all(|v| v.is_finite())
+        (!self.a_stale || self.rows.is_finite())
+            && self.p.nzval.iter().all(|v| v.is_finite())
             && self.q.iter().all(|v| v.is_finite())
             && self.a.nzval.iter().all(|v| v.is_finite())
             && self.b.iter().all(|v| v.is_finite())
