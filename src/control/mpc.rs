@@ -180,6 +180,8 @@ pub struct MpcController {
     observer: DisturbanceObserver,
     noise: ObserverNoise,
     neighbours: NeighbourFilter,
+    /// The neighbours as the VO sees them this step (a buffer reused between steps).
+    neighbour_estimates: Vec<super::BodyEstimate>,
     solver: QpSolver,
     qp: QpProblem,
     last_outcome: Option<Result<QpSolution, String>>,
@@ -233,6 +235,7 @@ impl MpcController {
             ),
             noise,
             neighbours: NeighbourFilter::default(),
+            neighbour_estimates: Vec::new(),
             solver: QpSolver::new(SolverOptions {
                 max_iter: config.solver_max_iter,
                 reuse: config.solver_reuse,
@@ -686,16 +689,20 @@ impl Controller for MpcController {
 
         // VO rows (eq 23–32).
         let (active, vo_rows, escape, avoiding) = if self.variant.avoids() {
-            let neighbours = if self.cfg.offset_free == OffsetFree::Observer {
-                self.neighbours.update(
+            // Filled over the last step's buffer, handed back below.
+            let mut neighbours = std::mem::take(&mut self.neighbour_estimates);
+            if self.cfg.offset_free == OffsetFree::Observer {
+                self.neighbours.update_into(
                     input.neighbours,
                     &self.noise,
                     self.cfg.observer_neighbour_accel_sigma_mps2,
                     input.period_s,
-                )
+                    &mut neighbours,
+                );
             } else {
-                input.neighbours.to_vec()
-            };
+                neighbours.clear();
+                neighbours.extend_from_slice(input.neighbours);
+            }
             let active = vo::active_vos(
                 &estimate.position_m,
                 input.avoidance_radius_m,
@@ -753,6 +760,7 @@ impl Controller for MpcController {
                     row.slack_weight = self.cfg.vo_obstacle_slack_weight;
                 }
             }
+            self.neighbour_estimates = neighbours;
             (active, rows, escape, avoiding)
         } else {
             (Vec::new(), Vec::new(), None, false)

@@ -273,6 +273,21 @@ impl NeighbourFilter {
         accel_sigma_mps2: f64,
         period_s: f64,
     ) -> Vec<super::BodyEstimate> {
+        let mut out = Vec::with_capacity(neighbours.len());
+        self.update_into(neighbours, noise, accel_sigma_mps2, period_s, &mut out);
+        out
+    }
+
+    /// [`Self::update`] into `out` (cleared first), over its buffer.
+    pub fn update_into(
+        &mut self,
+        neighbours: &[super::BodyEstimate],
+        noise: &ObserverNoise,
+        accel_sigma_mps2: f64,
+        period_s: f64,
+        out: &mut Vec<super::BodyEstimate>,
+    ) {
+        out.clear();
         let start = |nb: &super::BodyEstimate| {
             std::array::from_fn(|a| {
                 (
@@ -288,7 +303,8 @@ impl NeighbourFilter {
         };
         if self.filters.len() != neighbours.len() {
             self.filters = neighbours.iter().map(start).collect();
-            return neighbours.to_vec();
+            out.extend_from_slice(neighbours);
+            return;
         }
         let t = period_s;
         let f = Matrix2::new(1.0, t, 0.0, 1.0);
@@ -320,29 +336,31 @@ impl NeighbourFilter {
                 out
             }
         };
-        neighbours
-            .iter()
-            .zip(self.filters.iter_mut())
-            .map(|(nb, axes)| {
-                let mut out = *nb;
-                for (a, (x, cov)) in axes.iter_mut().enumerate() {
-                    let y = Vector2::new(nb.position_m[a], nb.velocity_mps[a]);
-                    let xp = f * *x;
-                    let next = gain(cov).map(|(k, cn)| (xp + k * (y - xp), cn));
-                    match next.filter(|(x, c)| x.iter().chain(c.iter()).all(|v| v.is_finite())) {
-                        Some((xn, cn)) => {
-                            *x = xn;
-                            *cov = cn;
+        out.extend(
+            neighbours
+                .iter()
+                .zip(self.filters.iter_mut())
+                .map(|(nb, axes)| {
+                    let mut filtered = *nb;
+                    for (a, (x, cov)) in axes.iter_mut().enumerate() {
+                        let y = Vector2::new(nb.position_m[a], nb.velocity_mps[a]);
+                        let xp = f * *x;
+                        let next = gain(cov).map(|(k, cn)| (xp + k * (y - xp), cn));
+                        match next.filter(|(x, c)| x.iter().chain(c.iter()).all(|v| v.is_finite()))
+                        {
+                            Some((xn, cn)) => {
+                                *x = xn;
+                                *cov = cn;
+                            }
+                            // A non-finite reading: restart this axis from it.
+                            None => *x = y,
                         }
-                        // A non-finite reading: restart this axis from it.
-                        None => *x = y,
+                        filtered.position_m[a] = x[0];
+                        filtered.velocity_mps[a] = x[1];
                     }
-                    out.position_m[a] = x[0];
-                    out.velocity_mps[a] = x[1];
-                }
-                out
-            })
-            .collect()
+                    filtered
+                }),
+        );
     }
 }
 

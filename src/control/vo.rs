@@ -350,6 +350,17 @@ fn within_threshold(
         .filter(|(_, nb)| selection.robots || !nb.is_robot)
         .filter_map(|(i, nb)| {
             let rel = flatten(nb.position_m - robot_position_m, planar);
+            // Far beyond the threshold (most of a crowd's neighbours): out without the root,
+            // by a margin far above the rounding of the exact test below.
+            let reach_m = match selection.measure {
+                VoThresholdMeasure::Centre => selection.threshold_m,
+                VoThresholdMeasure::Clearance => {
+                    selection.threshold_m + robot_radius_m + nb.avoidance_radius_m
+                }
+            };
+            if reach_m > 0.0 && rel.norm_squared() > reach_m * reach_m * (1.0 + 1e-6) {
+                return None;
+            }
             let ok = rel.iter().all(|v| v.is_finite())
                 && nb.velocity_mps.iter().all(|v| v.is_finite())
                 && nb.avoidance_radius_m.is_finite();

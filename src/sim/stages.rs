@@ -62,16 +62,61 @@ pub(super) fn observation(
     i: usize,
     horizon: usize,
 ) -> Observation {
-    let t_s = data.clock.time_s(model);
+    observation_from(
+        model,
+        references,
+        &data.estimates,
+        &data.last_force_n,
+        data.clock.time_s(model),
+        i,
+        horizon,
+    )
+}
+
+/// [`observation`] from the parts of the data it reads (which other threads may read too).
+fn observation_from(
+    model: &Model,
+    references: &[Reference],
+    estimates: &Estimates,
+    last_force_n: &[Vector3<f64>],
+    t_s: f64,
+    i: usize,
+    horizon: usize,
+) -> Observation {
     let period_s = model.control_period_s();
     Observation {
         t_s,
         period_s,
-        robot: data.estimates.robots[i],
+        robot: estimates.robots[i],
         avoidance_radius_m: model.robots()[i].plant.avoidance_radius_m,
         reference: references[i].horizon(t_s, period_s, horizon),
-        neighbours: neighbours_of(i, &data.estimates, model),
-        last_force_n: data.last_force_n[i],
+        neighbours: neighbours_of(i, estimates, model),
+        last_force_n: last_force_n[i],
+    }
+}
+
+/// Every robot's observation, in robot order; on rayon's threads from
+/// [`PARALLEL_CONTROL_MIN_ROBOTS`] robots (each copies the n − 1 neighbours' estimates: the
+/// step's one all-pairs copy).
+fn observations(model: &Model, references: &[Reference], d: &Data) -> Vec<Observation> {
+    let horizons: Vec<usize> = d.drivers.iter().map(|dr| dr.horizon()).collect();
+    let t_s = d.clock.time_s(model);
+    let (estimates, last_force_n) = (&d.estimates, &d.last_force_n[..]);
+    let one = |i: usize| {
+        observation_from(
+            model,
+            references,
+            estimates,
+            last_force_n,
+            t_s,
+            i,
+            horizons[i],
+        )
+    };
+    if horizons.len() >= PARALLEL_CONTROL_MIN_ROBOTS {
+        (0..horizons.len()).into_par_iter().map(one).collect()
+    } else {
+        (0..horizons.len()).map(one).collect()
     }
 }
 
@@ -116,9 +161,7 @@ pub(super) fn control_step(
     let obstacles = d.world.obstacle_states();
 
     // control: (estimates, reference horizons) => commands
-    let observations: Vec<Observation> = (0..robots.len())
-        .map(|i| observation(model, references, d, i, d.drivers[i].horizon()))
-        .collect();
+    let observations = observations(model, references, d);
     let outputs = control_outputs(&mut d.drivers, &observations);
     let mut statuses = Vec::with_capacity(robots.len());
     let mut references_m = Vec::with_capacity(robots.len());
