@@ -697,6 +697,8 @@ impl Controller for MpcController {
                     &self.noise,
                     self.cfg.observer_neighbour_accel_sigma_mps2,
                     input.period_s,
+                    // Planar: the VO flattens every neighbour onto the plane (`vo::flatten`).
+                    if self.cfg.planar { 2 } else { 3 },
                     &mut neighbours,
                 );
             } else {

@@ -274,17 +274,20 @@ impl NeighbourFilter {
         period_s: f64,
     ) -> Vec<super::BodyEstimate> {
         let mut out = Vec::with_capacity(neighbours.len());
-        self.update_into(neighbours, noise, accel_sigma_mps2, period_s, &mut out);
+        self.update_into(neighbours, noise, accel_sigma_mps2, period_s, 3, &mut out);
         out
     }
 
-    /// [`Self::update`] into `out` (cleared first), over its buffer.
+    /// [`Self::update`] into `out` (cleared first), over its buffer, filtering the first
+    /// `filtered_axes` world axes only: a planar controller reads no neighbour's depth, which
+    /// then passes through as read.
     pub fn update_into(
         &mut self,
         neighbours: &[super::BodyEstimate],
         noise: &ObserverNoise,
         accel_sigma_mps2: f64,
         period_s: f64,
+        filtered_axes: usize,
         out: &mut Vec<super::BodyEstimate>,
     ) {
         out.clear();
@@ -320,47 +323,47 @@ impl NeighbourFilter {
         // The gain and covariance update depend on the covariance only, and every filter starts
         // from the same one and sees the same F, Q, R: compute them once per distinct
         // covariance (bit for bit) instead of once per neighbour and axis.
-        // (covariance before, its (gain, covariance after) when S is invertible)
-        type GainFor = (Matrix2<f64>, Option<(Matrix2<f64>, Matrix2<f64>)>);
+        // (covariance before, its (gain, covariance after, whether that is finite) when S is
+        // invertible)
+        type GainFor = (Matrix2<f64>, Option<(Matrix2<f64>, Matrix2<f64>, bool)>);
         let mut cached: Option<GainFor> = None;
-        let mut gain = |cov: &Matrix2<f64>| match &cached {
-            Some((c, out)) if c == cov => *out,
-            _ => {
-                let cp = f * *cov * f.transpose() + q;
-                let out = (cp + r).try_inverse().map(|s_inv| {
-                    let k = cp * s_inv;
-                    let i_k = Matrix2::identity() - k;
-                    (k, i_k * cp * i_k.transpose() + k * r * k.transpose())
-                });
-                cached = Some((*cov, out));
-                out
-            }
-        };
-        out.extend(
-            neighbours
-                .iter()
-                .zip(self.filters.iter_mut())
-                .map(|(nb, axes)| {
-                    let mut filtered = *nb;
-                    for (a, (x, cov)) in axes.iter_mut().enumerate() {
-                        let y = Vector2::new(nb.position_m[a], nb.velocity_mps[a]);
-                        let xp = f * *x;
-                        let next = gain(cov).map(|(k, cn)| (xp + k * (y - xp), cn));
-                        match next.filter(|(x, c)| x.iter().chain(c.iter()).all(|v| v.is_finite()))
-                        {
-                            Some((xn, cn)) => {
-                                *x = xn;
-                                *cov = cn;
-                            }
-                            // A non-finite reading: restart this axis from it.
-                            None => *x = y,
-                        }
-                        filtered.position_m[a] = x[0];
-                        filtered.velocity_mps[a] = x[1];
+        for (nb, axes) in neighbours.iter().zip(self.filters.iter_mut()) {
+            let mut filtered = *nb;
+            for (a, (x, cov)) in axes.iter_mut().enumerate().take(filtered_axes) {
+                let y = Vector2::new(nb.position_m[a], nb.velocity_mps[a]);
+                let step = match &cached {
+                    Some((c, step)) if c == cov => *step,
+                    _ => {
+                        let cp = f * *cov * f.transpose() + q;
+                        let step = (cp + r).try_inverse().map(|s_inv| {
+                            let k = cp * s_inv;
+                            let i_k = Matrix2::identity() - k;
+                            let cn = i_k * cp * i_k.transpose() + k * r * k.transpose();
+                            (k, cn, cn.iter().all(|v| v.is_finite()))
+                        });
+                        cached = Some((*cov, step));
+                        step
                     }
-                    filtered
-                }),
-        );
+                };
+                match step {
+                    Some((k, cn, true)) => {
+                        let xp = f * *x;
+                        let xn = xp + k * (y - xp);
+                        if xn.iter().all(|v| v.is_finite()) {
+                            *x = xn;
+                            *cov = cn;
+                        } else {
+                            // A non-finite reading: restart this axis from it.
+                            *x = y;
+                        }
+                    }
+                    _ => *x = y,
+                }
+                filtered.position_m[a] = x[0];
+                filtered.velocity_mps[a] = x[1];
+            }
+            out.push(filtered);
+        }
     }
 }
 
