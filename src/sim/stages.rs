@@ -38,19 +38,32 @@ pub(super) struct Camera<'a> {
     pub film_every: Option<u64>,
 }
 
-/// Obstacles and the other robots as robot `i`'s controller sees them.
-pub(super) fn neighbours_of(i: usize, estimates: &Estimates, model: &Model) -> Vec<BodyEstimate> {
-    let mut out: Vec<BodyEstimate> = estimates.obstacles.clone();
-    for (j, r) in estimates.robots.iter().enumerate() {
-        if j != i {
-            out.push(BodyEstimate {
+/// Every body as the controllers see them: the obstacles, then the robots in order (robot j
+/// at `obstacles.len() + j`).
+fn bodies(estimates: &Estimates, model: &Model) -> Vec<BodyEstimate> {
+    let mut out = Vec::with_capacity(estimates.obstacles.len() + estimates.robots.len());
+    out.extend_from_slice(&estimates.obstacles);
+    out.extend(
+        estimates
+            .robots
+            .iter()
+            .zip(model.robots())
+            .map(|(r, spec)| BodyEstimate {
                 position_m: r.position_m,
                 velocity_mps: r.velocity_mps,
-                avoidance_radius_m: model.robots()[j].plant.avoidance_radius_m,
+                avoidance_radius_m: spec.plant.avoidance_radius_m,
                 is_robot: true,
-            });
-        }
-    }
+            }),
+    );
+    out
+}
+
+/// Obstacles and the other robots as robot `i`'s controller sees them: `bodies` less robot i.
+fn neighbours_of(i: usize, bodies: &[BodyEstimate], n_obstacles: usize) -> Vec<BodyEstimate> {
+    let me = n_obstacles + i;
+    let mut out = Vec::with_capacity(bodies.len().saturating_sub(1));
+    out.extend_from_slice(&bodies[..me.min(bodies.len())]);
+    out.extend_from_slice(bodies.get(me + 1..).unwrap_or(&[]));
     out
 }
 
@@ -66,6 +79,7 @@ pub(super) fn observation(
         model,
         references,
         &data.estimates,
+        &bodies(&data.estimates, model),
         &data.last_force_n,
         data.clock.time_s(model),
         i,
@@ -78,6 +92,7 @@ fn observation_from(
     model: &Model,
     references: &[Reference],
     estimates: &Estimates,
+    bodies: &[BodyEstimate],
     last_force_n: &[Vector3<f64>],
     t_s: f64,
     i: usize,
@@ -90,7 +105,7 @@ fn observation_from(
         robot: estimates.robots[i],
         avoidance_radius_m: model.robots()[i].plant.avoidance_radius_m,
         reference: references[i].horizon(t_s, period_s, horizon),
-        neighbours: neighbours_of(i, estimates, model),
+        neighbours: neighbours_of(i, bodies, estimates.obstacles.len()),
         last_force_n: last_force_n[i],
     }
 }
@@ -102,11 +117,13 @@ fn observations(model: &Model, references: &[Reference], d: &Data) -> Vec<Observ
     let horizons: Vec<usize> = d.drivers.iter().map(|dr| dr.horizon()).collect();
     let t_s = d.clock.time_s(model);
     let (estimates, last_force_n) = (&d.estimates, &d.last_force_n[..]);
+    let bodies = bodies(estimates, model);
     let one = |i: usize| {
         observation_from(
             model,
             references,
             estimates,
+            &bodies,
             last_force_n,
             t_s,
             i,
