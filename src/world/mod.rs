@@ -86,6 +86,12 @@ pub const ALL_PAIRS_MAX: usize = 64;
 /// clearance (centre distance minus both avoidance radii) is within this range, so contacts,
 /// near misses and every clearance up to it are measured exactly, at O(n log n) per step.
 pub const PAIR_RANGE_M: f64 = 1.0;
+/// In a world measuring its near pairs only ([`PAIR_RANGE_M`]), two balls (robots, ball
+/// obstacles) whose surfaces are more than this apart, m, are measured by the closed form
+/// (centre distance minus both radii, in f64) instead of parry's queries; nearer pairs, and
+/// every pair with another shape, go to parry. Most of a crowd's measured pairs are that far
+/// apart.
+pub const BALLS_APART_M: f64 = 0.1;
 /// Skin of the near-pair candidate list, m: the BVH is built over each body's near-pair box grown
 /// by this, and its overlapping pairs are kept until some body's box leaves its grown one (a
 /// Verlet list). Every step then tests only those candidates against the current boxes, which
@@ -736,6 +742,7 @@ impl World {
         let (robot_pairs, obstacle_pairs) = self.pairs_to_measure();
         self.samples.clear();
         let n = self.robots.len();
+        let closed_form = self.measures_near_pairs_only();
         let cols = &self.phys.colliders;
         let narrow = &self.phys.narrow_phase;
         let push = |a: usize,
@@ -749,8 +756,15 @@ impl World {
             let (Some(k1), Some(k2)) = (cols.get(c1), cols.get(c2)) else {
                 return;
             };
-            let (surface, touching) = measure(k1.position(), k1.shape(), k2.position(), k2.shape())
-                .unwrap_or((approx, approx <= TOUCH_TOLERANCE_M));
+            let balls = k1.shape().as_ball().is_some() && k2.shape().as_ball().is_some();
+            let (surface, touching) = if closed_form && balls && approx > BALLS_APART_M {
+                // Two balls well apart: `approx` is their surface distance, in f64 (parry's
+                // is f32); rapier's impulse is still asked below.
+                (approx, false)
+            } else {
+                measure(k1.position(), k1.shape(), k2.position(), k2.shape())
+                    .unwrap_or((approx, approx <= TOUCH_TOLERANCE_M))
+            };
             let impulse = narrow
                 .contact_pair(c1, c2)
                 .map_or(0.0, |p| f64::from(p.total_impulse_magnitude()));
