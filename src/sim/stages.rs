@@ -75,38 +75,45 @@ pub(super) fn observation(
     i: usize,
     horizon: usize,
 ) -> Observation {
-    observation_from(
-        model,
-        references,
-        &data.estimates,
-        &bodies(&data.estimates, model),
-        &data.last_force_n,
-        data.clock.time_s(model),
-        i,
-        horizon,
-    )
+    Seen::of(model, data).observation(model, references, i, horizon)
 }
 
-/// [`observation`] from the parts of the data it reads (which other threads may read too).
-fn observation_from(
-    model: &Model,
-    references: &[Reference],
-    estimates: &Estimates,
-    bodies: &[BodyEstimate],
-    last_force_n: &[Vector3<f64>],
+/// The parts of a step's data every robot's observation reads (shared between threads).
+struct Seen<'a> {
+    estimates: &'a Estimates,
+    /// [`bodies`] of the estimates.
+    bodies: Vec<BodyEstimate>,
+    last_force_n: &'a [Vector3<f64>],
     t_s: f64,
-    i: usize,
-    horizon: usize,
-) -> Observation {
-    let period_s = model.control_period_s();
-    Observation {
-        t_s,
-        period_s,
-        robot: estimates.robots[i],
-        avoidance_radius_m: model.robots()[i].plant.avoidance_radius_m,
-        reference: references[i].horizon(t_s, period_s, horizon),
-        neighbours: neighbours_of(i, bodies, estimates.obstacles.len()),
-        last_force_n: last_force_n[i],
+}
+
+impl<'a> Seen<'a> {
+    fn of(model: &Model, d: &'a Data) -> Self {
+        Seen {
+            estimates: &d.estimates,
+            bodies: bodies(&d.estimates, model),
+            last_force_n: &d.last_force_n,
+            t_s: d.clock.time_s(model),
+        }
+    }
+
+    fn observation(
+        &self,
+        model: &Model,
+        references: &[Reference],
+        i: usize,
+        horizon: usize,
+    ) -> Observation {
+        let (t_s, period_s) = (self.t_s, model.control_period_s());
+        Observation {
+            t_s,
+            period_s,
+            robot: self.estimates.robots[i],
+            avoidance_radius_m: model.robots()[i].plant.avoidance_radius_m,
+            reference: references[i].horizon(t_s, period_s, horizon),
+            neighbours: neighbours_of(i, &self.bodies, self.estimates.obstacles.len()),
+            last_force_n: self.last_force_n[i],
+        }
     }
 }
 
@@ -115,21 +122,8 @@ fn observation_from(
 /// step's one all-pairs copy).
 fn observations(model: &Model, references: &[Reference], d: &Data) -> Vec<Observation> {
     let horizons: Vec<usize> = d.drivers.iter().map(|dr| dr.horizon()).collect();
-    let t_s = d.clock.time_s(model);
-    let (estimates, last_force_n) = (&d.estimates, &d.last_force_n[..]);
-    let bodies = bodies(estimates, model);
-    let one = |i: usize| {
-        observation_from(
-            model,
-            references,
-            estimates,
-            &bodies,
-            last_force_n,
-            t_s,
-            i,
-            horizons[i],
-        )
-    };
+    let seen = Seen::of(model, d);
+    let one = |i: usize| seen.observation(model, references, i, horizons[i]);
     if horizons.len() >= PARALLEL_CONTROL_MIN_ROBOTS {
         (0..horizons.len()).into_par_iter().map(one).collect()
     } else {

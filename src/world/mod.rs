@@ -26,7 +26,8 @@
 //!   actual shapes and poses ([`PairSample`]); a pair also counts as touching when rapier's
 //!   solver applied a contact impulse to it in that step. A world of more than
 //!   [`ALL_PAIRS_MAX`] pairs (a swarm) measures only the pairs parry's BVH finds within
-//!   [`PAIR_RANGE_M`] of each other, not all n² of them.
+//!   [`PAIR_RANGE_M`] of each other, not all n² of them, and two balls of those more than
+//!   [`BALLS_APART_M`] apart by the closed form rather than parry's queries.
 //!
 //! # Choice of the physics step
 //! Stopping distance of a coasting default robot (m + m_a = 10 kg, b = 2 N s/m, c = 18 N s²/m²)
