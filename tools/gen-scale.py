@@ -81,7 +81,11 @@ tau_s = 5.0
 # just inside two neighbours' radii on opposite sides is not asked to leave both at 0.05 m/s,
 # which bought the shared slack and loosened the obstacle rows by as much), and an obstacle's
 # rows give way by half the slack (robots dodge too, obstacles do not): over seeds 0..9
-# `circle_100` and `formations_100` went from 7 and 5 touching seeds to none.
+# `circle_100` and `formations_100` went from 7 and 5 touching seeds to none. In a jam a
+# neighbour's rows give way to the slack the less the deeper inside its radius it is (down to
+# 5 % at 0.2 m deep): the last touching case, `circle_100` seed 1, pressed two robots together
+# while the neighbours with room to spare gave way no more than they; over seeds 0..9 the
+# family then went from 119 of 120 cases contact-free to 120.
 [controller]
 kind = "moac-ampc"
 slack_quadratic_s2pm2 = 1e6
@@ -90,6 +94,7 @@ reference_lead_max_m = 0.5
 vo_threshold_m = 1.6
 vo_inside_escape_ramp_s = 4.0
 vo_obstacle_slack_weight = 0.5
+vo_slack_depth_m = 0.2
 qp_solver = "dual-active-set"
 
 [sensing]

@@ -170,6 +170,10 @@ impl RowKey {
     }
 }
 
+/// The least share of its slack weight a row keeps however deep (`vo_slack_depth_m`): it
+/// still gives way, so the QP stays feasible.
+const DEPTH_SLACK_FLOOR: f64 = 0.05;
+
 /// An MPC-family controller of one robot.
 #[derive(Debug, Clone)]
 pub struct MpcController {
@@ -307,6 +311,22 @@ impl MpcController {
         };
         self.adaptive_weight(q_base, err)
             .max(self.cfg.ampc_weight_floor_pm2[a])
+    }
+
+    /// How much of its slack weight a row of a neighbour at `geometry` keeps
+    /// (`controller.vo_slack_depth_m`): 1 outside the combined radius, then less the deeper
+    /// inside, down to [`DEPTH_SLACK_FLOOR`].
+    fn depth_slack_factor(&self, geometry: &VoGeometry) -> f64 {
+        match geometry {
+            VoGeometry::Inside {
+                distance_m,
+                radius_m,
+                ..
+            } if self.cfg.vo_slack_depth_m > 0.0 => {
+                (1.0 - (radius_m - distance_m) / self.cfg.vo_slack_depth_m).max(DEPTH_SLACK_FLOOR)
+            }
+            _ => 1.0,
+        }
     }
 
     /// The τ of the planned axes when the QP's answer cannot be used.
@@ -761,6 +781,7 @@ impl Controller for MpcController {
                 if neighbours.get(a.neighbour).is_some_and(|n| !n.is_robot) {
                     row.slack_weight = self.cfg.vo_obstacle_slack_weight;
                 }
+                row.slack_weight *= self.depth_slack_factor(&a.geometry);
             }
             self.neighbour_estimates = neighbours;
             (active, rows, escape, avoiding)

@@ -241,6 +241,12 @@ pub struct ControllerConfig {
     /// robots, which dodge too, before the obstacle, which does not: loosening an obstacle row by
     /// δ costs (δ/w)² in Λε².
     pub vo_obstacle_slack_weight: f64,
+    /// MOAC: with a value > 0, a row of a neighbour already within the combined radius r gives
+    /// way to the slack the less the deeper it is: its weight is multiplied by
+    /// max(0.05, 1 − (r − d)/`vo_slack_depth_m`), so in a jam the slack is bought from the
+    /// neighbours with room to spare, not from the one about to touch, m (0, the default: every
+    /// robot row gives all of ε).
+    pub vo_slack_depth_m: f64,
     /// MOAC: pass on the right. A relative velocity inside a cone and within this fraction of
     /// the cone's half-angle α of its axis on the port side escapes by the starboard leg
     /// instead of the nearest one, in [0, 1] (0, the paper: always the nearest leg).
@@ -334,6 +340,7 @@ impl Default for ControllerConfig {
             vo_escape_authority: 0.8,
             vo_robot_share: 1.0,
             vo_obstacle_slack_weight: 1.0,
+            vo_slack_depth_m: 0.0,
             vo_starboard_bias: 0.0,
             vo_max_neighbours: 0,
             vo_reach_s: 0.0,
@@ -399,6 +406,7 @@ impl ControllerConfig {
             ("vo_time_horizon_s", self.vo_time_horizon_s),
             ("vo_inside_escape_mps", self.vo_inside_escape_mps),
             ("vo_inside_escape_ramp_s", self.vo_inside_escape_ramp_s),
+            ("vo_slack_depth_m", self.vo_slack_depth_m),
             ("observer_accel_sigma_mps2", self.observer_accel_sigma_mps2),
             (
                 "observer_disturbance_sigma_n_per_sqrt_s",

@@ -538,6 +538,91 @@ fn a_robot_squeezed_between_two_neighbours_keeps_the_slack_off_the_obstacle_row(
     assert!(give < 0.25 * give_paper, "{give} vs {give_paper}");
 }
 
+/// One MOAC step of a robot at the origin pulled south at 0.1 m/s, with a robot neighbour deep
+/// inside its radius to the south (0.36 m, combined radius 0.65 m) and one just inside it to the
+/// north (0.6 m): (how far the deep row gives way at most, ε, the two rows' slack weights).
+fn jammed_robot_step(cfg: &ControllerConfig) -> (f64, f64, f64, f64) {
+    let robot = RobotEstimate {
+        position_m: Vector3::zeros(),
+        velocity_mps: Vector3::new(0.0, -0.03, 0.0),
+        yaw_rad: 0.0,
+        yaw_rate_radps: 0.0,
+    };
+    let body = |y: f64| BodyEstimate {
+        position_m: Vector3::new(0.0, y, 0.0),
+        velocity_mps: Vector3::zeros(),
+        avoidance_radius_m: 0.3,
+        is_robot: true,
+    };
+    let neighbours = [body(-0.36), body(0.6)];
+    let reference = line_reference(
+        Vector3::zeros(),
+        Vector3::new(0.0, -0.1, 0.0),
+        0.0,
+        100.0,
+        cfg.np,
+    );
+    let mut ctl = MpcController::new(cfg, MpcVariant::MoacAmpc, 0);
+    let out = ctl.step(&input(
+        0.0,
+        &robot,
+        &reference,
+        &neighbours,
+        Vector3::zeros(),
+    ));
+    assert_eq!(out.status, ControlStatus::Ok);
+    let info = ctl.last_step().expect("a step");
+    let row_of = |n: usize| {
+        let k = info
+            .active_neighbours
+            .iter()
+            .position(|&a| a == n)
+            .expect("both neighbours are active");
+        &info.vo_rows[k]
+    };
+    let (deep, shallow) = (row_of(0), row_of(1));
+    let give = deep
+        .steps
+        .iter()
+        .map(|&j| deep.bound_mps[j] - deep.normal.dot(&info.predicted_velocity_mps[j]))
+        .fold(0.0, f64::max);
+    (
+        give,
+        info.slack_mps,
+        deep.slack_weight,
+        shallow.slack_weight,
+    )
+}
+
+/// Regression, named after what broke: `circle_100` seed 1 touched (robot-17~robot-78 at 211 s)
+/// in the centre's jam, every neighbour within 0.45–0.55 m: the one shared slack loosened every
+/// row alike, so the row of the neighbour 0.31 m away (shells 1 cm apart) gave way as much as
+/// those with room to spare. With `vo_slack_depth_m` the deep row keeps to 5 % of ε.
+#[test]
+fn in_a_jam_the_deepest_neighbours_row_gives_the_least_slack() {
+    let crowd = ControllerConfig {
+        vo_inside_escape_ramp_s: 4.0,
+        ..cfg(ControllerKind::MoacAmpc)
+    };
+    let (give_before, slack_before, w_deep, w_shallow) = jammed_robot_step(&crowd);
+    assert_eq!((w_deep, w_shallow), (1.0, 1.0));
+    assert!(slack_before > 0.0, "ε {slack_before}");
+    let depth = ControllerConfig {
+        vo_slack_depth_m: 0.2,
+        ..crowd
+    };
+    let (give, slack, w_deep, w_shallow) = jammed_robot_step(&depth);
+    // 0.29 m deep: the floor; ~0.05 m deep: ~1 − 0.05/0.2 (the observer predicts the robot
+    // over its latency, 1.5 mm further south at −0.03 m/s).
+    assert_eq!(w_deep, 0.05);
+    assert!((w_shallow - 0.75).abs() < 0.02, "{w_shallow}");
+    assert!(
+        give <= 0.05 * slack + 1e-6,
+        "the deep row gave {give} of ε {slack}"
+    );
+    assert!(give < 0.5 * give_before, "{give} vs {give_before}");
+}
+
 // ---------------------------------------------------------------- fallbacks
 
 fn one_step(

@@ -325,7 +325,8 @@ mod tests {
     use crate::control::model::ModelParams;
     use clarabel::algebra::TriangularMatrixChecks;
 
-    fn weights() -> QpWeights {
+    /// Cost weights for the tests of this module and its files.
+    pub(super) fn weights() -> QpWeights {
         QpWeights {
             q_position_pm2: [10.0, 7.0, 5.0],
             q_velocity_s2pm2: [1.0, 0.5, 0.0],
@@ -335,7 +336,8 @@ mod tests {
         }
     }
 
-    fn bounds() -> QpBounds {
+    /// Δτ and τ bounds for the tests of this module and its files.
+    pub(super) fn bounds() -> QpBounds {
         QpBounds {
             dtau_min_n: [-0.3; 3],
             dtau_max_n: [0.3; 3],

@@ -265,7 +265,7 @@ impl Rows for CondensedRows {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{vo_steps, QpBounds, QpForm, QpProblem, QpSpec, QpWeights, VoRow};
+    use super::super::{vo_steps, QpForm, QpProblem, QpSpec, VoRow};
     use crate::control::model::{ModelParams, Prediction};
     use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -287,19 +287,10 @@ mod tests {
             .map(|j| Vector3::new(0.02 * j as f64, -0.01 * j as f64, -1.0))
             .collect();
         let rv = vec![Vector3::new(0.1, 0.0, 0.0); np];
-        let w = QpWeights {
-            q_position_pm2: [10.0; 3],
-            q_velocity_s2pm2: [15.0; 3],
-            r_dtau_pn2: [1.0; 3],
-            slack_quadratic_s2pm2: 1e4,
-            slack_linear_spm: 1e3,
-        };
-        let b = QpBounds {
-            dtau_min_n: [-0.3; 3],
-            dtau_max_n: [0.3; 3],
-            tau_min_n: [-1.0; 3],
-            tau_max_n: [1.0; 3],
-        };
+        let (w, b) = (
+            super::super::tests::weights(),
+            super::super::tests::bounds(),
+        );
         let vo: Vec<VoRow> = (0..4)
             .map(|k| {
                 let th = 0.7 * k as f64 + 0.3;
