@@ -529,14 +529,13 @@ impl MpcController {
                 });
             }
         }
+        if !active_set && assembled != Some(form) {
+            self.qp.assemble(form, spec);
+        }
         if active_set {
             // The active-set method reads the rows' structure: A is written only if clarabel
             // is needed after all.
             self.qp.assemble_rows_only(spec);
-        } else if assembled != Some(form) {
-            self.qp.assemble(form, spec);
-        }
-        if active_set {
             let started = Instant::now();
             // A safety net only: the active set changes a few times per bound or cone.
             let max_changes = 10 * (self.qp.b.len() + self.qp.q.len()) as u32;

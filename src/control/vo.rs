@@ -459,23 +459,27 @@ pub fn to_row(
     form: VoForm,
     stride: usize,
 ) -> VoRow {
-    let mut rows = Vec::new();
-    to_rows_into(
-        std::slice::from_ref(plane),
+    let mut row = blank_row();
+    RobotReach::new(prediction, bounds, stride).row_into(
+        plane,
         prediction,
-        bounds,
         authority,
         form,
-        stride,
-        &mut rows,
+        &mut Vec::new(),
+        &mut row,
     );
-    rows.pop().unwrap_or(VoRow {
-        normal: plane.normal,
+    row
+}
+
+/// A row with empty buffers, for [`RobotReach::row_into`] to fill.
+fn blank_row() -> VoRow {
+    VoRow {
+        normal: Vector3::zeros(),
         bound_mps: Vec::new(),
         incremental: false,
         steps: Vec::new(),
         slack_weight: 1.0,
-    })
+    }
 }
 
 /// [`to_row`] for each of `planes`, in order: the reachable velocities and the posed steps,
@@ -514,13 +518,7 @@ pub fn to_rows_into(
     let mut scratch = Vec::new();
     for (k, plane) in planes.iter().enumerate() {
         if k == rows.len() {
-            rows.push(VoRow {
-                normal: plane.normal,
-                bound_mps: Vec::new(),
-                incremental: false,
-                steps: Vec::new(),
-                slack_weight: 1.0,
-            });
+            rows.push(blank_row());
         }
         reach.row_into(
             plane,

@@ -6,10 +6,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use shoal::control::model::{AxisModel, AxisPrediction, AxisState};
+use shoal::control::qp::VoRow;
 use shoal::control::vo::{self, VoGeometry};
 use shoal::control::{
     build_controller, BodyEstimate, ControlInput, ControlStatus, Controller, MpcController,
-    MpcVariant, QpForm, ReferenceHorizon, RobotEstimate,
+    MpcStepInfo, MpcVariant, QpForm, ReferenceHorizon, RobotEstimate,
 };
 use shoal::scenario::{ControllerConfig, ControllerKind, OffsetFree, PlantConfig, VoForm};
 
@@ -463,12 +464,6 @@ fn rs_ampc_is_deterministic_per_seed() {
 /// 0.05 m/s towards a ball coming at 0.04 m/s, 0.55 m ahead, and just inside two still robots'
 /// radii, 0.6 m to each side (combined radius 0.65 m).
 fn squeezed_robot_step(cfg: &ControllerConfig) -> (f64, f64) {
-    let robot = RobotEstimate {
-        position_m: Vector3::zeros(),
-        velocity_mps: Vector3::new(0.0, 0.05, 0.0),
-        yaw_rad: 0.0,
-        yaw_rate_radps: 0.0,
-    };
     let body = |x: f64, y: f64, vy: f64, r: f64, is_robot: bool| BodyEstimate {
         position_m: Vector3::new(x, y, 0.0),
         velocity_mps: Vector3::new(0.0, vy, 0.0),
@@ -480,9 +475,28 @@ fn squeezed_robot_step(cfg: &ControllerConfig) -> (f64, f64) {
         body(0.6, 0.0, 0.0, 0.3, true),
         body(0.0, 0.55, -0.04, 0.15, false),
     ];
+    let info = moac_step_at_origin(cfg, 0.05, 0.1, &neighbours);
+    let ball = vo_row_of(&info, 2);
+    (row_give(&info, ball), info.slack_mps)
+}
+
+/// One MOAC step of a robot at the origin moving along y at `vy_mps`, its reference moving at
+/// `vy_ref_mps` from it, among `neighbours`: the step's info.
+fn moac_step_at_origin(
+    cfg: &ControllerConfig,
+    vy_mps: f64,
+    vy_ref_mps: f64,
+    neighbours: &[BodyEstimate],
+) -> MpcStepInfo {
+    let robot = RobotEstimate {
+        position_m: Vector3::zeros(),
+        velocity_mps: Vector3::new(0.0, vy_mps, 0.0),
+        yaw_rad: 0.0,
+        yaw_rate_radps: 0.0,
+    };
     let reference = line_reference(
         Vector3::zeros(),
-        Vector3::new(0.0, 0.1, 0.0),
+        Vector3::new(0.0, vy_ref_mps, 0.0),
         0.0,
         100.0,
         cfg.np,
@@ -492,23 +506,30 @@ fn squeezed_robot_step(cfg: &ControllerConfig) -> (f64, f64) {
         0.0,
         &robot,
         &reference,
-        &neighbours,
+        neighbours,
         Vector3::zeros(),
     ));
     assert_eq!(out.status, ControlStatus::Ok);
-    let info = ctl.last_step().expect("a step");
+    ctl.last_step().expect("a step").clone()
+}
+
+/// The VO row of neighbour `n` in a step's info.
+fn vo_row_of(info: &MpcStepInfo, n: usize) -> &VoRow {
     let k = info
         .active_neighbours
         .iter()
-        .position(|&n| n == 2)
-        .expect("the ball's cone is active");
-    let row = &info.vo_rows[k];
-    let give = row
-        .steps
+        .position(|&a| a == n)
+        .expect("the neighbour's cone is active");
+    &info.vo_rows[k]
+}
+
+/// How far `row` gives way in a step's plan: the most any posed step falls short of its bound
+/// on the planned velocities.
+fn row_give(info: &MpcStepInfo, row: &VoRow) -> f64 {
+    row.steps
         .iter()
         .map(|&j| row.bound_mps[j] - row.normal.dot(&info.predicted_velocity_mps[j]))
-        .fold(0.0, f64::max);
-    (give, info.slack_mps)
+        .fold(0.0, f64::max)
 }
 
 /// Regression, named after what broke: in the 100-robot formations and circle swap (12 of 20
@@ -542,52 +563,16 @@ fn a_robot_squeezed_between_two_neighbours_keeps_the_slack_off_the_obstacle_row(
 /// inside its radius to the south (0.36 m, combined radius 0.65 m) and one just inside it to the
 /// north (0.6 m): (how far the deep row gives way at most, ε, the two rows' slack weights).
 fn jammed_robot_step(cfg: &ControllerConfig) -> (f64, f64, f64, f64) {
-    let robot = RobotEstimate {
-        position_m: Vector3::zeros(),
-        velocity_mps: Vector3::new(0.0, -0.03, 0.0),
-        yaw_rad: 0.0,
-        yaw_rate_radps: 0.0,
-    };
     let body = |y: f64| BodyEstimate {
         position_m: Vector3::new(0.0, y, 0.0),
         velocity_mps: Vector3::zeros(),
         avoidance_radius_m: 0.3,
         is_robot: true,
     };
-    let neighbours = [body(-0.36), body(0.6)];
-    let reference = line_reference(
-        Vector3::zeros(),
-        Vector3::new(0.0, -0.1, 0.0),
-        0.0,
-        100.0,
-        cfg.np,
-    );
-    let mut ctl = MpcController::new(cfg, MpcVariant::MoacAmpc, 0);
-    let out = ctl.step(&input(
-        0.0,
-        &robot,
-        &reference,
-        &neighbours,
-        Vector3::zeros(),
-    ));
-    assert_eq!(out.status, ControlStatus::Ok);
-    let info = ctl.last_step().expect("a step");
-    let row_of = |n: usize| {
-        let k = info
-            .active_neighbours
-            .iter()
-            .position(|&a| a == n)
-            .expect("both neighbours are active");
-        &info.vo_rows[k]
-    };
-    let (deep, shallow) = (row_of(0), row_of(1));
-    let give = deep
-        .steps
-        .iter()
-        .map(|&j| deep.bound_mps[j] - deep.normal.dot(&info.predicted_velocity_mps[j]))
-        .fold(0.0, f64::max);
+    let info = moac_step_at_origin(cfg, -0.03, -0.1, &[body(-0.36), body(0.6)]);
+    let (deep, shallow) = (vo_row_of(&info, 0), vo_row_of(&info, 1));
     (
-        give,
+        row_give(&info, deep),
         info.slack_mps,
         deep.slack_weight,
         shallow.slack_weight,
